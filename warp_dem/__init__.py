@@ -1,0 +1,13 @@
+"""warp_dem: Hertz-Mindlin discrete element method for spheres with NVIDIA Warp kernels."""
+
+import warp as _wp
+
+_wp.config.quiet = True  # no per-module compile messages
+
+from .diagnostics import SimulationError
+from .materials import Material, pair_constants
+from .scene import Plane, Scene
+from .simulation import Simulation
+
+__all__ = ["Material", "Plane", "Scene", "Simulation", "SimulationError", "pair_constants"]
+__version__ = "0.1.0"

@@ -1,0 +1,120 @@
+"""Persistent contacts: a half neighbour list with a skin, built from ``wp.HashGrid``, and the
+tangential history that lives in its slots.
+
+Each pair (i, j), i < j, is owned by the lower index i and stored in i's fixed slots
+``neighbor_partner[i*K + k]`` with its spring ``contact_history[i*K + k]``, so that every pair is
+computed once (Lee & Gardner: "once on each pair"). The list holds all j > i within
+R_i + R_j + skin and is rebuilt only when some particle has moved more than skin/2 since the last
+build (checked on the device); a rebuild carries each surviving pair's spring over by scanning
+i's old slots. A slot whose pair is not touching has zero history, so a pair that separates
+starts afresh. More than K candidates is an overflow that is reported, never silently dropped.
+"""
+
+
+import functools
+
+import numpy as np
+import warp as wp
+
+from . import diagnostics as dg
+from .model import Model
+
+
+@functools.cache
+def make_build_kernel(scalar):
+    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
+
+    @wp.kernel(module="unique")
+    def build_neighbors(
+        grid: wp.uint64,
+        positions: wp.array(dtype=vec3),  # (N,) m
+        particle_radius: wp.array(dtype=scalar),  # (N,) m
+        radius_max: scalar,  # m
+        skin: scalar,  # m
+        capacity: int,  # K, slots per particle
+        old_count: wp.array(dtype=wp.int32),  # (N,)
+        old_partner: wp.array(dtype=wp.int32),  # (N*K,)
+        old_history: wp.array(dtype=vec3),  # (N*K,) m
+        new_count: wp.array(dtype=wp.int32),
+        new_partner: wp.array(dtype=wp.int32),
+        new_history: wp.array(dtype=vec3),
+        position_at_build: wp.array(dtype=vec3),  # (N,) m
+        status: wp.array(dtype=wp.int32),
+    ):
+        tid = wp.tid()
+        i = wp.hash_grid_point_id(grid, tid)
+        x = positions[i]
+        ri = particle_radius[i]
+        base = i * capacity
+        n_old = wp.min(old_count[i], capacity)
+        n = int(0)
+        for j in wp.hash_grid_query(grid, x, ri + radius_max + skin):
+            if j > i:
+                reach = ri + particle_radius[j] + skin
+                if wp.length_sq(positions[j] - x) < reach * reach:
+                    if n < capacity:
+                        h = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+                        for k in range(n_old):
+                            if old_partner[base + k] == j:
+                                h = old_history[base + k]
+                        new_partner[base + n] = j
+                        new_history[base + n] = h
+                    n += 1
+        new_count[i] = n
+        position_at_build[i] = x
+        if n > capacity:
+            wp.atomic_max(status, dg.OVERFLOW_COUNT, n)
+            wp.atomic_max(status, dg.OVERFLOW_PARTICLE, i + 1)
+        if tid == 0:
+            status[dg.REBUILD] = 0
+            status[dg.REBUILDS] = status[dg.REBUILDS] + 1
+
+    return build_neighbors
+
+
+class Contacts:
+    """Neighbour slots and tangential histories (pairs and walls) of a model."""
+
+    def __init__(self, model: Model, skin: float, capacity: int):
+        f, n, dev = model.features, model.num_particles, model.device
+        self.model, self.capacity, self.skin = model, int(capacity), float(skin)
+        k = self.capacity
+        self.neighbor_count = wp.zeros(n, dtype=wp.int32, device=dev)  # (N,) candidates of i (j > i)
+        self.neighbor_partner = wp.zeros(n * k, dtype=wp.int32, device=dev)  # (N*K,) partner index j
+        self.contact_history = wp.zeros(n * k, dtype=f.vec3, device=dev)  # (N*K,) m, tangential spring
+        self._count = wp.zeros_like(self.neighbor_count)  # scratch of the same shapes for the rebuild
+        self._partner = wp.zeros_like(self.neighbor_partner)
+        self._history = wp.zeros_like(self.contact_history)
+        self.position_at_build = wp.zeros(n, dtype=f.vec3, device=dev)  # (N,) m
+        p = max(model.num_planes, 1)
+        self.wall_history = wp.zeros(n * p, dtype=f.vec3, device=dev)  # (N*P,) m, spring per sphere-plane pair
+        # Hash grid sized to the scene: a periodic hash, so particles leaving the box stay correct.
+        self.cell = 2.0 * model.radius_max + self.skin
+        self._grid_dims = None
+        self._kernel = make_build_kernel(f.scalar)
+        self.grid = None
+
+    def size_grid(self, positions_np: np.ndarray) -> None:
+        extent = positions_np.max(0) - positions_np.min(0) + self.cell
+        dims = np.clip(np.ceil(extent / self.cell).astype(int), 1, 128)
+        self.grid = wp.HashGrid(int(dims[0]), int(dims[1]), int(dims[2]), device=self.model.device,
+                                dtype=self.model.features.scalar)
+        self.grid.reserve(self.model.num_particles)
+
+    def rebuild(self, positions: wp.array, status: wp.array) -> None:
+        """Rebuild the list at the current positions, carrying the springs over (no allocation)."""
+        m = self.model
+        self.grid.build(positions, self.cell)
+        wp.launch(self._kernel, dim=m.num_particles, device=m.device,
+                  inputs=[self.grid.id, positions, m.particle_radius, m.features.scalar(m.radius_max),
+                          m.features.scalar(self.skin), self.capacity,
+                          self.neighbor_count, self.neighbor_partner, self.contact_history],
+                  outputs=[self._count, self._partner, self._history, self.position_at_build, status])
+        wp.copy(self.neighbor_count, self._count)
+        wp.copy(self.neighbor_partner, self._partner)
+        wp.copy(self.contact_history, self._history)
+
+    def memory_bytes(self) -> int:
+        arrays = [self.neighbor_count, self.neighbor_partner, self.contact_history, self._count,
+                  self._partner, self._history, self.position_at_build, self.wall_history]
+        return sum(a.capacity for a in arrays)

@@ -1,0 +1,68 @@
+"""Symplectic time integration of translation and rotation (velocity Verlet, kick-drift-kick).
+
+One kernel does a kick v += h_k (F/m + g), w += h_k T/I, then a drift x += h_d v, q <- exp(h_d w/2) q.
+A step is kick(dt/2) drift(dt) | forces | kick(dt/2); consecutive steps fuse the closing and opening
+half kicks into one kick(dt) (leapfrog), so each step is two passes over the particles and the
+velocities are synchronised with the positions whenever ``Simulation.step`` returns. The dashpots
+therefore see the half-step velocity, as in LAMMPS/LIGGGHTS ``nve/sphere``.
+Spheres have isotropic inertia, so I dw/dt = T needs no quaternions; the orientation is integrated
+exactly for a constant w over the step (a rotation by |w| h about w) and kept for output only.
+"""
+
+
+import functools
+
+import warp as wp
+
+from . import diagnostics as dg
+
+
+@functools.cache
+def make_integrate_kernel(scalar, rotation: bool = True):
+    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
+    quat = wp.quatd if scalar == wp.float64 else wp.quat
+
+    @wp.kernel(module="unique")
+    def integrate(
+        particle_inv_mass: wp.array(dtype=scalar),  # (N,) 1/kg
+        particle_inv_inertia: wp.array(dtype=scalar),  # (N,) 1/(kg m^2)
+        gravity: vec3,  # m/s^2
+        kick_dt: scalar,  # s
+        drift_dt: scalar,  # s; 0 for a closing half kick
+        half_skin_sq: scalar,  # (skin/2)^2 [m^2]: moving further than this triggers a rebuild
+        position_at_build: wp.array(dtype=vec3),  # (N,) m
+        forces: wp.array(dtype=vec3),  # (N,) N; zeroed after a drift, ready for the next force pass
+        torques: wp.array(dtype=vec3),  # (N,) N m
+        positions: wp.array(dtype=vec3),  # (N,) m
+        velocities: wp.array(dtype=vec3),  # (N,) m/s
+        angular_velocities: wp.array(dtype=vec3),  # (N,) rad/s
+        orientations: wp.array(dtype=quat),  # (N,) unit quaternions
+        status: wp.array(dtype=wp.int32),
+    ):
+        i = wp.tid()
+        zero = scalar(0.0)
+        v = velocities[i] + kick_dt * (forces[i] * particle_inv_mass[i] + gravity)
+        velocities[i] = v
+        w = angular_velocities[i]
+        if wp.static(rotation):
+            w = w + kick_dt * (torques[i] * particle_inv_inertia[i])
+            angular_velocities[i] = w
+        if drift_dt > zero:
+            x = positions[i] + drift_dt * v
+            positions[i] = x
+            angle = wp.length(w) * drift_dt
+            if angle > zero:
+                q = orientations[i]
+                dq = wp.quat_from_axis_angle(wp.normalize(w), angle)
+                orientations[i] = wp.normalize(dq * q)
+            forces[i] = vec3(zero, zero, zero)
+            torques[i] = vec3(zero, zero, zero)
+            if wp.length_sq(x - position_at_build[i]) > half_skin_sq:
+                status[dg.REBUILD] = 1
+            if not (wp.isfinite(x) and wp.isfinite(v)):
+                wp.atomic_max(status, dg.NONFINITE_PARTICLE, i + 1)
+                wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
+            if i == 0:
+                status[dg.STEP] = status[dg.STEP] + 1
+
+    return integrate

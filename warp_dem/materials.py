@@ -1,0 +1,108 @@
+"""Materials and the per-pair constants derived from them once, when a simulation is built.
+
+Effective moduli (Lee & Gardner, after Hertz and Mindlin; LIGGGHTS ``createGeff``):
+    E* = [(1 - nu_i^2)/E_i + (1 - nu_j^2)/E_j]^-1
+    G* = [2(2 - nu_i)(1 + nu_i)/E_i + 2(2 - nu_j)(1 + nu_j)/E_j]^-1
+A perfectly rigid wall (``material=None``) drops its term: E* = E/(1 - nu^2), G* = G/(2 - nu).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .restitution import beta_no_tension, zeta_viscous
+
+
+def _check(name: str, value: float, ok: bool, allowed: str) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and ok):
+        raise ValueError(f"Material: {name}={value!r} is out of range; allowed: {allowed}")
+
+
+@dataclass(frozen=True)
+class Material:
+    """Physical values of one material, SI units.
+
+    density [kg/m^3] > 0, youngs_modulus [Pa] > 0, 0 <= poisson_ratio < 0.5,
+    0 < restitution <= 1 (normal coefficient of restitution), friction >= 0 (kinetic, mu_k),
+    static_friction >= friction (mu_s; None means equal to friction), rolling_friction >= 0 (mu_r).
+    """
+
+    density: float
+    youngs_modulus: float
+    poisson_ratio: float
+    restitution: float
+    friction: float
+    static_friction: float | None = None
+    rolling_friction: float = 0.0
+
+    def __post_init__(self):
+        _check("density", self.density, self.density > 0, "> 0 kg/m^3")
+        _check("youngs_modulus", self.youngs_modulus, self.youngs_modulus > 0, "> 0 Pa")
+        _check("poisson_ratio", self.poisson_ratio, 0.0 <= self.poisson_ratio < 0.5, "0 <= poisson_ratio < 0.5")
+        _check("restitution", self.restitution, 0.0 < self.restitution <= 1.0, "0 < restitution <= 1")
+        _check("friction", self.friction, self.friction >= 0.0, ">= 0")
+        if self.static_friction is None:
+            object.__setattr__(self, "static_friction", float(self.friction))
+        _check("static_friction", self.static_friction, self.static_friction >= self.friction,
+               f">= friction ({self.friction}), or None for equal to friction")
+        _check("rolling_friction", self.rolling_friction, self.rolling_friction >= 0.0, ">= 0")
+
+    @property
+    def shear_modulus(self) -> float:
+        """G = E / (2 (1 + nu)) [Pa]."""
+        return self.youngs_modulus / (2.0 * (1.0 + self.poisson_ratio))
+
+
+@dataclass(frozen=True)
+class PairConstants:
+    """Constants of one material pair (a particle material against a particle material or a wall).
+
+    ``damping`` is dimensionless: 2 sqrt(5/6) |beta| for the restitution-based (Tsuji/LIGGGHTS) form,
+    with beta corrected for the clipped (never attractive) normal force; or zeta, the dimensionless
+    constant viscous coefficient, for the seed paper's constant-coefficient form.
+    """
+
+    youngs: float  # E* [Pa]
+    shear: float  # G* [Pa]
+    restitution: float
+    damping: float
+    static_friction: float
+    friction: float
+    rolling_friction: float
+
+
+def _inv_term(m: Material | None, shear: bool) -> float:
+    if m is None:  # rigid wall: E -> infinity
+        return 0.0
+    nu = m.poisson_ratio
+    if shear:
+        return 2.0 * (2.0 - nu) * (1.0 + nu) / m.youngs_modulus
+    return (1.0 - nu * nu) / m.youngs_modulus
+
+
+def pair_constants(a: Material, b: Material | None, damping: str = "restitution") -> PairConstants:
+    """Derive the pair constants of materials ``a`` and ``b`` (``None``: rigid wall of ``a``'s surface).
+
+    Mixed pairs take the smaller restitution and the smaller friction coefficients (the weaker surface
+    governs, as YADE does for friction); a rigid wall uses the particle's own surface values.
+    """
+    e_star = 1.0 / (_inv_term(a, False) + _inv_term(b, False))
+    g_star = 1.0 / (_inv_term(a, True) + _inv_term(b, True))
+    other = a if b is None else b
+    e = min(a.restitution, other.restitution)
+    if damping == "restitution":
+        coefficient = 2.0 * math.sqrt(5.0 / 6.0) * abs(beta_no_tension(e))
+    elif damping == "viscous":
+        coefficient = zeta_viscous(e)
+    else:
+        raise ValueError(f"damping={damping!r} is not a damping form; allowed: 'restitution', 'viscous'")
+    return PairConstants(
+        youngs=e_star,
+        shear=g_star,
+        restitution=e,
+        damping=coefficient,
+        static_friction=min(a.static_friction, other.static_friction),
+        friction=min(a.friction, other.friction),
+        rolling_friction=min(a.rolling_friction, other.rolling_friction),
+    )

@@ -1,0 +1,112 @@
+"""The contact-force pass: the pair law over each particle's half list, then the plane law.
+
+One thread per particle i: each pair (i, j > i) is computed once, its reaction added to j with
+``wp.atomic_add`` (a plain add on the CPU, correct on a GPU), and i's sum added at the end.
+"""
+
+
+import functools
+
+import warp as wp
+
+from .. import diagnostics as dg
+from ..model import Features
+from .hertz_mindlin import make_pair_law
+from .walls import make_plane_law
+
+
+@functools.cache
+def make_force_kernel(features: Features):
+    scalar, vec3, pvec = features.scalar, features.vec3, features.pair_vec
+    friction, walls = features.friction, features.walls
+    pair_law = make_pair_law(scalar, friction, features.damping)
+    plane_law = make_plane_law(scalar, friction, features.damping)
+
+    @wp.kernel(module="unique")
+    def contact_forces(
+        particle_radius: wp.array(dtype=scalar),  # (N,) m
+        particle_mass: wp.array(dtype=scalar),  # (N,) kg
+        particle_material: wp.array(dtype=wp.int32),  # (N,)
+        pair_constants: wp.array(dtype=pvec),  # (M*M,) E*, G*, damping, mu_s, mu_k, mu_r
+        num_materials: int,
+        plane_point: wp.array(dtype=vec3),  # (P,) m
+        plane_normal: wp.array(dtype=vec3),  # (P,) unit
+        wall_constants: wp.array(dtype=pvec),  # (M*P,)
+        num_planes: int,
+        v_ref: scalar,  # m/s, reference speed of the viscous damping form
+        dt: scalar,  # s
+        max_overlap: scalar,  # allowed overlap / smaller radius before the run is stopped
+        positions: wp.array(dtype=vec3),  # (N,) m
+        velocities: wp.array(dtype=vec3),  # (N,) m/s
+        angular_velocities: wp.array(dtype=vec3),  # (N,) rad/s
+        neighbor_count: wp.array(dtype=wp.int32),  # (N,)
+        neighbor_partner: wp.array(dtype=wp.int32),  # (N*K,)
+        capacity: int,  # K
+        contact_history: wp.array(dtype=vec3),  # (N*K,) m, updated in place
+        wall_history: wp.array(dtype=vec3),  # (N*P,) m, updated in place
+        forces: wp.array(dtype=vec3),  # (N,) N, accumulated
+        torques: wp.array(dtype=vec3),  # (N,) N m, accumulated
+        status: wp.array(dtype=wp.int32),
+    ):
+        i = wp.tid()
+        zero = scalar(0.0)
+        xi_zero = vec3(zero, zero, zero)
+        x = positions[i]
+        v = velocities[i]
+        w = angular_velocities[i]
+        ri = particle_radius[i]
+        mi = particle_mass[i]
+        row = particle_material[i] * num_materials
+        f_i = vec3(zero, zero, zero)
+        t_i = vec3(zero, zero, zero)
+        base = i * capacity
+        for k in range(wp.min(neighbor_count[i], capacity)):
+            j = neighbor_partner[base + k]
+            d = positions[j] - x
+            dist = wp.length(d)
+            rj = particle_radius[j]
+            overlap = ri + rj - dist
+            if overlap <= zero or dist <= zero:
+                contact_history[base + k] = xi_zero  # separated: the contact's history ends
+                continue
+            n = d / dist
+            if overlap > max_overlap * wp.min(ri, rj):
+                wp.atomic_max(status, dg.OVERLAP_PARTICLE, i + 1)
+                wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
+            mj = particle_mass[j]
+            c = pair_constants[row + particle_material[j]]
+            v_c = v - velocities[j]
+            if wp.static(friction):
+                v_c = v_c + wp.cross(ri * w + rj * angular_velocities[j], n)
+            f_n, f_t, xi = pair_law(n, overlap, v_c, contact_history[base + k], ri * rj / (ri + rj),
+                                    mi * mj / (mi + mj), c[0], c[1], c[2], c[3], c[4], v_ref, dt)
+            contact_history[base + k] = xi
+            f = f_t - f_n * n
+            f_i = f_i + f
+            wp.atomic_sub(forces, j, f)
+            if wp.static(friction):
+                tn = wp.cross(n, f_t)
+                t_i = t_i + ri * tn
+                wp.atomic_add(torques, j, rj * tn)
+        if wp.static(walls):
+            for p in range(num_planes):
+                c = wall_constants[particle_material[i] * num_planes + p]
+                overlap, n, f_n, f_t, xi = plane_law(x, ri, mi, v, w, plane_point[p], plane_normal[p],
+                                                     wall_history[i * num_planes + p], c[0], c[1], c[2],
+                                                     c[3], c[4], v_ref, dt)
+                wall_history[i * num_planes + p] = xi
+                if overlap > zero:
+                    if overlap > ri:
+                        wp.atomic_max(status, dg.WALL_PARTICLE, i + 1)
+                        wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
+                    elif overlap > max_overlap * ri:
+                        wp.atomic_max(status, dg.OVERLAP_PARTICLE, i + 1)
+                        wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
+                    f_i = f_i + f_t - f_n * n
+                    if wp.static(friction):
+                        t_i = t_i + ri * wp.cross(n, f_t)
+        wp.atomic_add(forces, i, f_i)
+        if wp.static(friction):
+            wp.atomic_add(torques, i, t_i)
+
+    return contact_forces

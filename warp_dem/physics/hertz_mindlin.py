@@ -1,0 +1,92 @@
+"""The Hertz-Mindlin pair law as a pure ``@wp.func``.
+
+Conventions (physics-reference §1.1): ``normal`` is the unit vector from particle i to its partner j,
+``overlap`` delta = R_i + R_j - |x_j - x_i| > 0, and ``v_contact`` the velocity of i's contact point
+relative to j's, v_c = (v_i - v_j) + (R_i w_i + R_j w_j) x n. The law returns the normal force magnitude
+F_n >= 0 (pushing i along -n), the tangential force on i, and the updated tangential spring.
+
+Normal (Hertz 1882; Lee & Gardner eq. for F_par):  F_n = max(k_n delta^(3/2) + c_n ddelta/dt, 0),
+    k_n = 4/3 E* sqrt(R*). Never attractive: the force is clipped at zero.
+Damping, form "restitution" (Tsuji 1992 / LIGGGHTS): c_n = 2 sqrt(5/6) |beta| sqrt(S_n m*),
+    S_n = 2 E* sqrt(R* delta); beta is corrected for the clipping (see restitution.py) so the
+    restitution measured equals the one requested, independent of impact speed.
+Damping, form "viscous" (the seed paper's constant coefficient): c_n = gamma m* with gamma [1/s]
+    = zeta (k_n/m*)^(2/5) v_ref^(1/5), which delivers e only at the reference impact speed v_ref.
+Tangential (Mindlin 1949, no-slip): k_t = 8 G* sqrt(R* delta); the spring xi integrates v_t dt over the
+    contact's life, is first rotated into the current tangent plane keeping its length (Luding 2008),
+    F_t = -k_t xi - c_t v_t with c_t = 2 sqrt(5/6)|beta| sqrt(k_t m*) (restitution form) or gamma m*.
+Coulomb: stick while |F_t| <= mu_s F_n; otherwise slide with |F_t| = mu_k F_n along the trial force,
+    and the spring is rescaled so that -k_t xi - c_t v_t equals the capped force (LAMMPS ``mindlin``).
+"""
+
+
+import functools
+
+import warp as wp
+
+
+@functools.cache
+def make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "restitution"):
+    """Return ``pair_law(normal, overlap, v_contact, xi, r_eff, m_eff, youngs, shear, damping,
+    mu_s, mu_k, v_ref, dt) -> (f_n, f_t, xi_new)`` for ``scalar`` (wp.float32 or wp.float64).
+
+    ``friction=False`` compiles the frictionless law (f_t = 0, no history); ``damping`` selects the form.
+    """
+    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
+    viscous = damping == "viscous"
+    if damping not in ("restitution", "viscous"):
+        raise ValueError(f"damping={damping!r}; allowed: 'restitution', 'viscous'")
+
+    @wp.func
+    def pair_law(
+        normal: vec3,  # unit, from i to j
+        overlap: scalar,  # delta > 0 [m]
+        v_contact: vec3,  # contact-point velocity of i relative to j [m/s]
+        xi: vec3,  # tangential spring at the previous step [m]
+        r_eff: scalar,  # R* [m]
+        m_eff: scalar,  # m* [kg]
+        youngs: scalar,  # E* [Pa]
+        shear: scalar,  # G* [Pa]
+        damping: scalar,  # dimensionless damping constant of the pair
+        mu_s: scalar,
+        mu_k: scalar,
+        v_ref: scalar,  # reference impact speed of the viscous form [m/s]
+        dt: scalar,  # [s]
+    ):
+        zero = scalar(0.0)
+        v_n = wp.dot(v_contact, normal)  # d(delta)/dt, > 0 while approaching
+        a = wp.sqrt(r_eff * overlap)  # contact radius
+        f_elastic = scalar(4.0 / 3.0) * youngs * a * overlap
+        c_n = zero
+        c_t = zero
+        if wp.static(viscous):
+            k_n = scalar(4.0 / 3.0) * youngs * wp.sqrt(r_eff)
+            c_n = damping * wp.pow(k_n / m_eff, scalar(0.4)) * wp.pow(v_ref, scalar(0.2)) * m_eff
+            c_t = c_n
+        else:
+            c_n = damping * wp.sqrt(scalar(2.0) * youngs * a * m_eff)
+        f_n = wp.max(f_elastic + c_n * v_n, zero)
+
+        f_t = vec3(zero, zero, zero)
+        xi_new = vec3(zero, zero, zero)
+        if wp.static(friction):
+            v_t = v_contact - v_n * normal
+            # rotate the stored spring into the current tangent plane, keeping its length
+            xi_len = wp.length(xi)
+            xi_p = xi - wp.dot(xi, normal) * normal
+            xi_p_len = wp.length(xi_p)
+            if xi_p_len > zero:
+                xi_p = xi_p * (xi_len / xi_p_len)
+            xi_new = xi_p + v_t * dt
+            k_t = scalar(8.0) * shear * a
+            if wp.static(not viscous):
+                c_t = damping * wp.sqrt(k_t * m_eff)
+            f_t = -k_t * xi_new - c_t * v_t
+            f_t_len = wp.length(f_t)
+            if f_t_len > mu_s * f_n:
+                if f_t_len > zero:
+                    f_t = f_t * (mu_k * f_n / f_t_len)
+                xi_new = -(f_t + c_t * v_t) / k_t
+        return f_n, f_t, xi_new
+
+    return pair_law

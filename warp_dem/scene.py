@@ -1,0 +1,118 @@
+"""Scene: what the user describes (spheres, planes, gravity), validated as it is added."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .materials import Material
+
+
+def _vec3(name: str, value, allow_zero: bool = True) -> np.ndarray:
+    v = np.asarray(value, dtype=np.float64)
+    if v.shape != (3,):
+        raise ValueError(f"{name} must be 3 numbers, got shape {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"{name}={v.tolist()} must be finite")
+    if not allow_zero and not np.linalg.norm(v) > 0.0:
+        raise ValueError(f"{name}={v.tolist()} must have non-zero length")
+    return v
+
+
+def _per_sphere(name: str, value, n: int, width: int | None, default: float | None = None) -> np.ndarray:
+    shape = (n,) if width is None else (n, width)
+    if value is None:
+        return np.full(shape, default, dtype=np.float64)
+    a = np.asarray(value, dtype=np.float64)
+    if a.ndim == 0 and width is None:
+        a = np.full(shape, float(a))
+    elif width is not None and a.shape == (width,):
+        a = np.tile(a, (n, 1))
+    if a.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+    bad = np.flatnonzero(~np.all(np.isfinite(a.reshape(n, -1)), axis=1))
+    if bad.size:
+        raise ValueError(f"{name}[{bad[0]}]={a[bad[0]].tolist()} is not finite")
+    return a
+
+
+@dataclass(frozen=True)
+class Plane:
+    """An infinite rigid wall through ``point`` with unit ``normal`` pointing into the domain."""
+
+    point: np.ndarray
+    normal: np.ndarray
+    material: Material | None
+
+
+@dataclass
+class Scene:
+    """Spheres, planes and gravity [m/s^2]. Built up with ``add_spheres`` and ``add_plane``."""
+
+    gravity: tuple = (0.0, 0.0, -9.81)
+    positions: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    radii: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    velocities: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    angular_velocities: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    material_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
+    materials: list = field(default_factory=list)
+    planes: list = field(default_factory=list)
+
+    def __post_init__(self):
+        self.gravity = tuple(_vec3("gravity", self.gravity))
+
+    @property
+    def num_spheres(self) -> int:
+        return len(self.radii)
+
+    def _material_id(self, material: Material) -> int:
+        if not isinstance(material, Material):
+            raise ValueError(f"material must be a warp_dem.Material, got {type(material).__name__}")
+        for k, m in enumerate(self.materials):
+            if m == material:
+                return k
+        self.materials.append(material)
+        return len(self.materials) - 1
+
+    def add_spheres(self, positions, radii, material: Material, velocities=None, angular_velocities=None) -> range:
+        """Add N spheres: positions (N,3) [m], radii (N,) or scalar [m] > 0, velocities (N,3) [m/s],
+        angular_velocities (N,3) [rad/s]. Returns the range of the new sphere indices."""
+        p = np.asarray(positions, dtype=np.float64)
+        if p.ndim == 1 and p.shape == (3,):
+            p = p[None, :]
+        if p.ndim != 2 or p.shape[1] != 3:
+            raise ValueError(f"positions must have shape (N, 3), got {p.shape}")
+        n = p.shape[0]
+        p = _per_sphere("positions", p, n, 3)
+        r = _per_sphere("radii", radii, n, None)
+        bad = np.flatnonzero(~(r > 0.0))
+        if bad.size:
+            raise ValueError(f"radii[{bad[0]}]={r[bad[0]]} is out of range; allowed: > 0 m")
+        v = _per_sphere("velocities", velocities, n, 3, 0.0)
+        w = _per_sphere("angular_velocities", angular_velocities, n, 3, 0.0)
+        mid = self._material_id(material)
+        start = self.num_spheres
+        self.positions = np.concatenate([self.positions, p])
+        self.radii = np.concatenate([self.radii, r])
+        self.velocities = np.concatenate([self.velocities, v])
+        self.angular_velocities = np.concatenate([self.angular_velocities, w])
+        self.material_index = np.concatenate([self.material_index, np.full(n, mid, dtype=np.int32)])
+        return range(start, start + n)
+
+    def add_plane(self, point=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0), material: Material | None = None) -> int:
+        """Add an infinite wall; ``normal`` points into the domain; ``material=None``: perfectly rigid,
+        with the touching sphere's surface values (restitution, friction). Returns the plane index."""
+        pt = _vec3("plane point", point)
+        nv = _vec3("plane normal", normal, allow_zero=False)
+        if material is not None:
+            self._material_id(material)
+        self.planes.append(Plane(pt, nv / np.linalg.norm(nv), material))
+        return len(self.planes) - 1
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned box around all spheres [m]."""
+        if self.num_spheres == 0:
+            return np.zeros(3), np.zeros(3)
+        r = self.radii[:, None]
+        return (self.positions - r).min(0), (self.positions + r).max(0)

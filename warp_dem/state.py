@@ -1,0 +1,29 @@
+"""State: the time-varying arrays of the particles."""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from .model import Model
+from .scene import Scene
+
+
+class State:
+    """Positions, velocities, spins and orientations, plus the force accumulators.
+
+    All arrays have length N and the model's precision (vec3 / quat of float32 or float64).
+    """
+
+    def __init__(self, model: Model, scene: Scene):
+        f = model.features
+        np_s = np.float64 if f.scalar == wp.float64 else np.float32
+        n, dev = model.num_particles, model.device
+        self.positions = wp.array(scene.positions.astype(np_s), dtype=f.vec3, device=dev)  # m
+        self.velocities = wp.array(scene.velocities.astype(np_s), dtype=f.vec3, device=dev)  # m/s
+        self.angular_velocities = wp.array(scene.angular_velocities.astype(np_s), dtype=f.vec3, device=dev)  # rad/s
+        q = np.zeros((n, 4), dtype=np_s)
+        q[:, 3] = 1.0
+        self.orientations = wp.array(q, dtype=f.quat, device=dev)  # unit quaternions (x, y, z, w)
+        self.forces = wp.zeros(n, dtype=f.vec3, device=dev)  # N, contact forces (gravity is added when integrating)
+        self.torques = wp.zeros(n, dtype=f.vec3, device=dev)  # N m

@@ -1,0 +1,63 @@
+"""Rayleigh and Hertz times, and the automatic time step."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .model import Model
+from .scene import Scene
+
+HERTZ_CONSTANT = 2.86827  # t_c = 2.86827 (m*^2 / (R* E*^2 v))^(1/5), physics-reference §2 (quadrature)
+RAYLEIGH_FRACTION = 0.2  # EDEM / COMSOL practice: dt = 0.2 t_R
+HERTZ_STEPS = 20  # at least 20 steps per Hertz contact at the fastest expected impact
+
+
+def rayleigh_time(radius, density, shear_modulus, poisson_ratio):
+    """t_R = pi R sqrt(rho/G) / (0.1631 nu + 0.8766) [s] (LIGGGHTS ``fix check/timestep/gran``)."""
+    return np.pi * radius * np.sqrt(density / shear_modulus) / (0.1631 * poisson_ratio + 0.8766)
+
+
+def hertz_time(m_eff, r_eff, youngs_eff, speed):
+    """Duration of an elastic Hertz impact at normal approach ``speed`` [s] (physics-reference §2)."""
+    return HERTZ_CONSTANT * (m_eff**2 / (r_eff * youngs_eff**2 * speed)) ** 0.2
+
+
+def expected_impact_speed(scene: Scene) -> float:
+    """Fastest normal impact a scene can produce [m/s]: the largest initial surface speed plus the
+    speed gained by falling through the scene's height along gravity (down to its lowest plane)."""
+    g = np.asarray(scene.gravity)
+    gn = np.linalg.norm(g)
+    surface = np.linalg.norm(scene.velocities, axis=1) + scene.radii * np.linalg.norm(scene.angular_velocities, axis=1)
+    fall = 0.0
+    if gn > 0:
+        down = g / gn
+        depth = scene.positions @ down  # grows downwards
+        lowest = depth.max()
+        for p in scene.planes:
+            if np.dot(p.normal, down) < -1e-12:  # a floor facing up against gravity
+                lowest = max(lowest, float(p.point @ down))
+        fall = np.sqrt(2.0 * gn * max(lowest - depth.min(), 0.0))
+    return float(surface.max() + fall)
+
+
+def automatic_dt(model: Model, scene: Scene) -> tuple[float, float]:
+    """dt = min(0.2 t_R, t_H / 20), with t_R for the smallest sphere of each material and t_H for the
+    stiffest, lightest contact (sphere pair, or sphere on wall) at the fastest expected impact
+    (twice ``expected_impact_speed`` between two spheres). Returns (dt, smallest t_R)."""
+    t_r = np.inf
+    t_h = np.inf
+    v = expected_impact_speed(scene)
+    for k, mat in enumerate(scene.materials):
+        sel = scene.material_index == k
+        if not sel.any():
+            continue
+        r = scene.radii[sel].min()
+        m = model.mass_np[sel].min()
+        t_r = min(t_r, rayleigh_time(r, mat.density, mat.shear_modulus, mat.poisson_ratio))
+        if v > 0:
+            for k2, row in enumerate(model.pairs[k]):
+                if (scene.material_index == k2).any():
+                    t_h = min(t_h, hertz_time(m / 2, r / 2, row.youngs, 2 * v))
+            for c in model.wall_pairs[k]:
+                t_h = min(t_h, hertz_time(m, r, c.youngs, v))
+    return float(min(RAYLEIGH_FRACTION * t_r, t_h / HERTZ_STEPS)), float(t_r)
