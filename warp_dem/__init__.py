@@ -2,7 +2,7 @@
 
 import warp as _wp
 
-_wp.config.quiet = True  # no per-module compile messages
+_wp.config.log_level = _wp.LOG_WARNING  # no greeting or per-module compile messages
 
 from .diagnostics import SimulationError
 from .materials import Material, pair_constants

@@ -52,7 +52,6 @@ class Simulation:
         ]:
             if not ok:
                 raise ValueError(f"Simulation: {name}={val!r} is out of range; allowed: {rng}")
-        wp.config.quiet = True
         wp.init()
         self.device = wp.get_device(device)
         self.scene = scene
