@@ -16,6 +16,16 @@ def _demo(args) -> int:
     return 0
 
 
+def _bench(args) -> int:
+    import json
+
+    from .bench import format_bench, run_bench
+
+    r = run_bench(args.particles, args.steps, args.precision, args.device, profile_steps=args.profile)
+    print(json.dumps(r) if args.json else format_bench(r))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="warp-dem", description="Hertz-Mindlin DEM for spheres on NVIDIA Warp.")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -30,6 +40,19 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--precision", choices=["float32", "float64"], default="float32", help="[float32]")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=_demo)
+    b = sub.add_parser("bench", help="time the pour benchmark (spheres settling into a box)",
+                       description="Run the pour benchmark (radius 1 mm spheres from a jittered lattice settling "
+                                   "into an open box, dt 2.4e-5 s) after a warm-up, and print particle-steps per "
+                                   "second, contacts per second, rebuilds and memory.")
+    b.add_argument("--particles", type=int, default=10_000,
+                   help="1000, 10000, 50000, 100000 or 1000000 use the benchmark's lattices [10000]")
+    b.add_argument("--steps", type=int, default=15_000, help="timed steps [15000, the full pour]")
+    b.add_argument("--precision", choices=["float32", "float64"], default="float32", help="[float32]")
+    b.add_argument("--device", default="cpu", help="Warp device, e.g. cpu or cuda:0 [cpu]")
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.add_argument("--profile", type=int, nargs="?", const=200, default=0, metavar="STEPS",
+                   help="also time each kernel over STEPS eager steps after the timed run [200]")
+    b.set_defaults(func=_bench)
     return p
 
 
