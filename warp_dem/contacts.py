@@ -21,7 +21,7 @@ from .model import Model
 
 
 @functools.cache
-def make_build_kernel(scalar):
+def make_build_kernel(scalar, rolling_history: bool = False):
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
 
     @wp.kernel(module="unique")
@@ -35,9 +35,11 @@ def make_build_kernel(scalar):
         old_count: wp.array(dtype=wp.int32),  # (N,)
         old_partner: wp.array(dtype=wp.int32),  # (N*K,)
         old_history: wp.array(dtype=vec3),  # (N*K,) m
+        old_rolling: wp.array(dtype=vec3),  # (N*K,) N m, rolling spring (length 1 when unused)
         new_count: wp.array(dtype=wp.int32),
         new_partner: wp.array(dtype=wp.int32),
         new_history: wp.array(dtype=vec3),
+        new_rolling: wp.array(dtype=vec3),
         position_at_build: wp.array(dtype=vec3),  # (N,) m
         status: wp.array(dtype=wp.int32),
     ):
@@ -54,11 +56,16 @@ def make_build_kernel(scalar):
                 if wp.length_sq(positions[j] - x) < reach * reach:
                     if n < capacity:
                         h = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+                        hr = h
                         for k in range(n_old):
                             if old_partner[base + k] == j:
                                 h = old_history[base + k]
+                                if wp.static(rolling_history):
+                                    hr = old_rolling[base + k]
                         new_partner[base + n] = j
                         new_history[base + n] = h
+                        if wp.static(rolling_history):
+                            new_rolling[base + n] = hr
                     n += 1
         new_count[i] = n
         position_at_build[i] = x
@@ -85,13 +92,17 @@ class Contacts:
         self._count = wp.zeros_like(self.neighbor_count)  # scratch of the same shapes for the rebuild
         self._partner = wp.zeros_like(self.neighbor_partner)
         self._history = wp.zeros_like(self.contact_history)
+        nr = n * k if f.rolling_history else 1
+        self.contact_rolling = wp.zeros(nr, dtype=f.vec3, device=dev)  # (N*K,) N m, rolling spring (epsd2)
+        self._rolling = wp.zeros_like(self.contact_rolling)
         self.position_at_build = wp.zeros(n, dtype=f.vec3, device=dev)  # (N,) m
         p = max(model.num_planes, 1)
         self.wall_history = wp.zeros(n * p, dtype=f.vec3, device=dev)  # (N*P,) m, spring per sphere-plane pair
+        self.wall_rolling = wp.zeros(n * p if f.rolling_history else 1, dtype=f.vec3, device=dev)  # (N*P,) N m
         # Hash grid sized to the scene: a periodic hash, so particles leaving the box stay correct.
         self.cell = 2.0 * model.radius_max + self.skin
         self._grid_dims = None
-        self._kernel = make_build_kernel(f.scalar)
+        self._kernel = make_build_kernel(f.scalar, f.rolling_history)
         self.grid = None
 
     def size_grid(self, positions_np: np.ndarray) -> None:
@@ -108,13 +119,17 @@ class Contacts:
         wp.launch(self._kernel, dim=m.num_particles, device=m.device,
                   inputs=[self.grid.id, positions, m.particle_radius, m.features.scalar(m.radius_max),
                           m.features.scalar(self.skin), self.capacity,
-                          self.neighbor_count, self.neighbor_partner, self.contact_history],
-                  outputs=[self._count, self._partner, self._history, self.position_at_build, status])
+                          self.neighbor_count, self.neighbor_partner, self.contact_history, self.contact_rolling],
+                  outputs=[self._count, self._partner, self._history, self._rolling, self.position_at_build,
+                           status])
         wp.copy(self.neighbor_count, self._count)
         wp.copy(self.neighbor_partner, self._partner)
         wp.copy(self.contact_history, self._history)
+        if m.features.rolling_history:
+            wp.copy(self.contact_rolling, self._rolling)
 
     def memory_bytes(self) -> int:
         arrays = [self.neighbor_count, self.neighbor_partner, self.contact_history, self._count,
-                  self._partner, self._history, self.position_at_build, self.wall_history]
+                  self._partner, self._history, self.position_at_build, self.wall_history,
+                  self.contact_rolling, self._rolling, self.wall_rolling]
         return sum(a.capacity for a in arrays)

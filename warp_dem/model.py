@@ -25,6 +25,16 @@ class Features:
     friction: bool  # some pair has mu > 0: tangential springs and torques
     walls: bool  # the scene has planes
     damping: str  # "restitution" or "viscous"
+    rolling: str = ""  # "", "cdt" or "epsd2": rolling resistance, compiled in only when some mu_r > 0
+
+    @property
+    def rotation(self) -> bool:
+        """Something can exert a torque, so spins must be integrated."""
+        return self.friction or bool(self.rolling)
+
+    @property
+    def rolling_history(self) -> bool:
+        return self.rolling == "epsd2"
 
     @property
     def vec3(self):
@@ -42,7 +52,8 @@ class Features:
 class Model:
     """Static arrays of a simulation (shapes, dtypes and units stated where they are made)."""
 
-    def __init__(self, scene: Scene, precision: str = "float32", damping: str = "restitution", device="cpu"):
+    def __init__(self, scene: Scene, precision: str = "float32", damping: str = "restitution", device="cpu",
+                 rolling: str = "epsd2"):
         if precision not in ("float32", "float64"):
             raise ValueError(f"precision={precision!r}; allowed: 'float32', 'float64'")
         if scene.num_spheres == 0:
@@ -59,7 +70,9 @@ class Model:
 
         self.pairs, self.wall_pairs = pairs, walls
         friction = any(c.static_friction > 0 for row in pairs + walls for c in row)
-        self.features = Features(scalar=scalar, friction=friction, walls=npl > 0, damping=damping)
+        rolls = any(c.rolling_friction > 0 for row in pairs + walls for c in row)
+        self.features = Features(scalar=scalar, friction=friction, walls=npl > 0, damping=damping,
+                                 rolling=rolling if rolls else "")
         self.device = device
         self.num_particles = scene.num_spheres
         self.num_materials = nm

@@ -27,6 +27,8 @@ class Simulation:
 
     dt: time step [s]; None picks min(0.2 t_R, t_H/20) (see ``timestep.automatic_dt``).
     precision: "float32" or "float64" for the state and the contact history.
+    rolling: rolling-resistance model when some material has rolling_friction > 0: "epsd2" (elastic-plastic
+        spring, holds a sphere at rest) or "cdt" (constant directional torque); see physics/rolling.py.
     damping: "restitution" (Tsuji form, e independent of impact speed) or "viscous" (the seed
         paper's constant coefficient, tuned to give e at ``damping_reference_speed``, default the
         fastest expected impact speed).
@@ -38,7 +40,9 @@ class Simulation:
     def __init__(self, scene: Scene, dt: float | None = None, device: str = "cpu", precision: str = "float32",
                  damping: str = "restitution", skin: float | None = None, max_neighbors: int | None = None,
                  max_overlap: float = 0.25, damping_reference_speed: float | None = None,
-                 check_every: int = 500, use_graph: bool = True):
+                 check_every: int = 500, use_graph: bool = True, rolling: str = "epsd2"):
+        if rolling not in ("cdt", "epsd2"):
+            raise ValueError(f"rolling={rolling!r}; allowed: 'cdt', 'epsd2'")
         if damping not in ("restitution", "viscous"):
             raise ValueError(f"damping={damping!r}; allowed: 'restitution', 'viscous'")
         for name, val, ok, rng in [
@@ -55,7 +59,7 @@ class Simulation:
         wp.init()
         self.device = wp.get_device(device)
         self.scene = scene
-        self.model = Model(scene, precision, damping, self.device)
+        self.model = Model(scene, precision, damping, self.device, rolling)
         self.state = State(self.model, scene)
         m, f = self.model, self.model.features
         auto_dt, self.rayleigh_time = automatic_dt(m, scene)
@@ -77,14 +81,15 @@ class Simulation:
         self.status = wp.array(status, dtype=wp.int32, device=self.device)
 
         s = f.scalar
-        self._integrate = make_integrate_kernel(s, rotation=f.friction)
+        self._integrate = make_integrate_kernel(s, rotation=f.rotation)
         self._forces = make_force_kernel(f)
         st, c = self.state, self.contacts
         self._force_args = [m.particle_radius, m.particle_mass, m.particle_material, m.pair_constants,
                             m.num_materials, m.plane_point, m.plane_normal, m.wall_constants, m.num_planes,
                             s(v_ref), s(self.dt), s(self.max_overlap), st.positions, st.velocities,
                             st.angular_velocities, c.neighbor_count, c.neighbor_partner, c.capacity,
-                            c.contact_history, c.wall_history, st.forces, st.torques, self.status]
+                            c.contact_history, c.wall_history, c.contact_rolling, c.wall_rolling,
+                            st.forces, st.torques, self.status]
         half_skin_sq = s((0.5 * self.skin) ** 2)
 
         def integrate_args(kick, drift):

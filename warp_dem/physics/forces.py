@@ -12,6 +12,7 @@ import warp as wp
 from .. import diagnostics as dg
 from ..model import Features
 from .hertz_mindlin import make_pair_law
+from .rolling import make_rolling_law
 from .walls import make_plane_law
 
 
@@ -21,6 +22,8 @@ def make_force_kernel(features: Features):
     friction, walls = features.friction, features.walls
     pair_law = make_pair_law(scalar, friction, features.damping)
     plane_law = make_plane_law(scalar, friction, features.damping)
+    rolling = bool(features.rolling)
+    rolling_law = make_rolling_law(scalar, features.rolling or "cdt")
 
     @wp.kernel(module="unique")
     def contact_forces(
@@ -44,6 +47,8 @@ def make_force_kernel(features: Features):
         capacity: int,  # K
         contact_history: wp.array(dtype=vec3),  # (N*K,) m, updated in place
         wall_history: wp.array(dtype=vec3),  # (N*P,) m, updated in place
+        contact_rolling: wp.array(dtype=vec3),  # (N*K,) N m, rolling springs (length 1 when unused)
+        wall_rolling: wp.array(dtype=vec3),  # (N*P,) N m
         forces: wp.array(dtype=vec3),  # (N,) N, accumulated
         torques: wp.array(dtype=vec3),  # (N,) N m, accumulated
         status: wp.array(dtype=wp.int32),
@@ -68,6 +73,8 @@ def make_force_kernel(features: Features):
             overlap = ri + rj - dist
             if overlap <= zero or dist <= zero:
                 contact_history[base + k] = xi_zero  # separated: the contact's history ends
+                if wp.static(rolling):
+                    contact_rolling[base + k] = xi_zero
                 continue
             n = d / dist
             if overlap > max_overlap * wp.min(ri, rj):
@@ -88,6 +95,12 @@ def make_force_kernel(features: Features):
                 tn = wp.cross(n, f_t)
                 t_i = t_i + ri * tn
                 wp.atomic_add(torques, j, rj * tn)
+            if wp.static(rolling):
+                m_r, m_hist = rolling_law(n, overlap, w - angular_velocities[j], contact_rolling[base + k],
+                                          ri * rj / (ri + rj), c[1], f_n, c[5], dt)
+                contact_rolling[base + k] = m_hist
+                t_i = t_i + m_r
+                wp.atomic_sub(torques, j, m_r)
         if wp.static(walls):
             for p in range(num_planes):
                 c = wall_constants[particle_material[i] * num_planes + p]
@@ -105,8 +118,16 @@ def make_force_kernel(features: Features):
                     f_i = f_i + f_t - f_n * n
                     if wp.static(friction):
                         t_i = t_i + ri * wp.cross(n, f_t)
+                if wp.static(rolling):
+                    m_r = xi_zero
+                    m_hist = xi_zero
+                    if overlap > zero:
+                        m_r, m_hist = rolling_law(n, overlap, w, wall_rolling[i * num_planes + p], ri, c[1], f_n,
+                                                  c[5], dt)
+                    wall_rolling[i * num_planes + p] = m_hist
+                    t_i = t_i + m_r
         wp.atomic_add(forces, i, f_i)
-        if wp.static(friction):
+        if wp.static(friction or rolling):
             wp.atomic_add(torques, i, t_i)
 
     return contact_forces
