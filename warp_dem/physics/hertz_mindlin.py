@@ -56,11 +56,11 @@ def make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "rest
         zero = scalar(0.0)
         v_n = wp.dot(v_contact, normal)  # d(delta)/dt, > 0 while approaching
         a = wp.sqrt(r_eff * overlap)  # contact radius
-        f_elastic = scalar(4.0 / 3.0) * youngs * a * overlap
+        f_elastic = scalar(4.0) / scalar(3.0) * youngs * a * overlap
         c_n = zero
         c_t = zero
         if wp.static(viscous):
-            k_n = scalar(4.0 / 3.0) * youngs * wp.sqrt(r_eff)
+            k_n = scalar(4.0) / scalar(3.0) * youngs * wp.sqrt(r_eff)
             c_n = damping * wp.pow(k_n / m_eff, scalar(0.4)) * wp.pow(v_ref, scalar(0.2)) * m_eff
             c_t = c_n
         else:
@@ -75,8 +75,10 @@ def make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "rest
             xi_len = wp.length(xi)
             xi_p = xi - wp.dot(xi, normal) * normal
             xi_p_len = wp.length(xi_p)
-            if xi_p_len > zero:
+            if xi_p_len > scalar(1.0e-6) * xi_len:
                 xi_p = xi_p * (xi_len / xi_p_len)
+            else:  # the spring lay along the new normal: its projection is round-off, drop it
+                xi_p = vec3(zero, zero, zero)
             xi_new = xi_p + v_t * dt
             k_t = scalar(8.0) * shear * a
             if wp.static(not viscous):

@@ -47,8 +47,10 @@ def make_rolling_law(scalar=wp.float32, model: str = "epsd2"):
             old_len = wp.length(torque_old)
             m = torque_old - wp.dot(torque_old, normal) * normal
             m_len = wp.length(m)
-            if m_len > zero:
+            if m_len > scalar(1.0e-6) * old_len:
                 m = m * (old_len / m_len)
+            else:
+                m = vec3(zero, zero, zero)
             k_r = scalar(8.0) * shear * wp.sqrt(r_eff * overlap) * r_eff * r_eff
             m = m - k_r * dt * w_r
             m_len = wp.length(m)
