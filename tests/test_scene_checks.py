@@ -1,0 +1,271 @@
+"""Whole-scene checks: momentum and angular momentum of a colliding frictional cluster, a sliding
+sphere that starts to roll, input validation, and blow-up detection."""
+
+import re
+
+import numpy as np
+import pytest
+import warp as wp
+
+import warp_dem as wd
+from warp_dem.materials import pair_constants
+
+#: a soft glass-like material: E kept low so the automatic time step is affordable on a CPU
+SOFT = wd.Material(density=2500.0, youngs_modulus=5.0e7, poisson_ratio=0.25, restitution=0.5, friction=0.5)
+
+
+# --- 5. momentum and angular momentum ------------------------------------------------------------------
+def _cluster_scene(n=100, radius=2.0e-3, seed=3):
+    """``n`` spheres (radii 0.7-1.1 R) on a jittered 5x5x4 lattice of spacing 2.5 R around the origin,
+    moving inwards at 1 m/s plus 0.3 m/s noise, spinning at ~100 rad/s: they collide many times."""
+    rng = np.random.default_rng(seed)
+    idx = np.stack(np.meshgrid(*[np.arange(5)] * 3, indexing="ij"), -1).reshape(-1, 3)[:n]
+    pos = (idx - 2.0) * 2.5 * radius + rng.uniform(-0.2, 0.2, idx.shape) * radius
+    rad = radius * rng.uniform(0.7, 1.1, n)
+    inward = -pos / np.linalg.norm(pos, axis=1, keepdims=True).clip(1e-12)
+    vel = 1.0 * inward + rng.normal(0.0, 0.3, (n, 3))
+    spin = rng.normal(0.0, 100.0, (n, 3))
+    scene = wd.Scene(gravity=(0.0, 0.0, 0.0))
+    scene.add_spheres(pos, rad, SOFT, velocities=vel, angular_velocities=spin)
+    return scene
+
+
+def _lever_arm_defect(sim, pc):
+    """Sum over touching pairs of delta n x F_t, the rate at which the R_i lever arm (instead of the
+    distance to the contact point, R_i - delta/2) changes the total angular momentum, with every F_t
+    rebuilt on the host from the stored spring: F_t = -k_t xi - c_t v_t (stick and slip alike), at the
+    half-step velocities the force pass saw. Returns (defect, bound sum delta |F_t|, max |torque|,
+    max |torque error| of the rebuilt forces, set of the pairs in contact)."""
+    st, c, m = sim.state, sim.contacts, sim.model
+    mass, rad = m.mass_np, m.radius_np
+    inertia = 0.4 * mass * rad**2
+    x, f, t = st.positions.numpy(), st.forces.numpy(), st.torques.numpy()
+    v = st.velocities.numpy() - 0.5 * sim.dt * f / mass[:, None]
+    w = st.angular_velocities.numpy() - 0.5 * sim.dt * t / inertia[:, None]
+    k = c.capacity
+    count = c.neighbor_count.numpy()
+    slot = np.concatenate([i * k + np.arange(ni) for i, ni in enumerate(count)]).astype(int)
+    i, j = slot // k, c.neighbor_partner.numpy()[slot]
+    xi = c.contact_history.numpy()[slot]
+    d = x[j] - x[i]
+    dist = np.linalg.norm(d, axis=1)
+    ov = rad[i] + rad[j] - dist
+    s = ov > 0
+    i, j, xi, d, dist, ov = i[s], j[s], xi[s], d[s], dist[s], ov[s]
+    n = d / dist[:, None]
+    vc = v[i] - v[j] + np.cross(rad[i, None] * w[i] + rad[j, None] * w[j], n)
+    vt = vc - np.sum(vc * n, 1)[:, None] * n
+    r_eff, m_eff = rad[i] * rad[j] / (rad[i] + rad[j]), mass[i] * mass[j] / (mass[i] + mass[j])
+    kt = 8.0 * pc.shear * np.sqrt(r_eff * ov)
+    ft = -kt[:, None] * xi - (pc.damping * np.sqrt(kt * m_eff))[:, None] * vt
+    tn = np.cross(n, ft)
+    t_rebuilt = np.zeros_like(t)
+    np.add.at(t_rebuilt, i, rad[i, None] * tn)
+    np.add.at(t_rebuilt, j, rad[j, None] * tn)
+    t_err = np.abs(t_rebuilt - t).max()
+    pairs = set(zip(i.tolist(), j.tolist()))
+    return (ov[:, None] * tn).sum(0), float(np.sum(ov * np.linalg.norm(ft, axis=1))), np.abs(t).max(), t_err, pairs
+
+
+def test_cluster_conserves_momentum_and_angular_momentum_up_to_the_lever_arm_defect():
+    sim = wd.Simulation(_cluster_scene(), precision="float64")
+    pc = pair_constants(SOFT, SOFT)
+    mass, rad = sim.model.mass_np, sim.model.radius_np
+    inertia = 0.4 * mass * rad**2
+
+    def momenta():
+        x, v, w = (a.numpy() for a in (sim.state.positions, sim.state.velocities, sim.state.angular_velocities))
+        p = mass[:, None] * v
+        ell = np.cross(x, p) + inertia[:, None] * w  # about the origin
+        return p.sum(0), np.abs(mass * np.linalg.norm(v, axis=1)).sum(), ell.sum(0), np.linalg.norm(ell, axis=1).sum()
+
+    p0, p_scale, l0, l_scale = momenta()
+    defect0, _, _, _, touching = _lever_arm_defect(sim, pc)
+    integral = np.zeros(3)  # trapezoid of the defect rate over the steps, as velocity Verlet applies it
+    bound = 0.0
+    collisions, worst_torque_err, torque_scale = len(touching), 0.0, 0.0
+    for _ in range(3000):
+        sim.step(1)
+        defect, b, t_max, t_err, now = _lever_arm_defect(sim, pc)
+        integral += 0.5 * sim.dt * (defect0 + defect)
+        bound += sim.dt * b
+        defect0 = defect
+        collisions += len(now - touching)  # contacts that began at this step
+        touching = now
+        worst_torque_err = max(worst_torque_err, t_err)
+        torque_scale = max(torque_scale, t_max)
+    p1, _, l1, _ = momenta()
+    assert collisions > 400  # many collisions (about 5 per sphere)
+    assert worst_torque_err < 1e-12 * torque_scale  # the host rebuild of F_t reproduces the kernel's torques
+
+    # linear momentum: pair forces are equal and opposite, so it is conserved to round-off
+    assert np.abs(p1 - p0).max() < 1e-12 * p_scale
+
+    # angular momentum: sum x_i x F_i + sum T_i = sum over contacts of delta n x F_t, not zero, because
+    # the torques use the lever arm R_i rather than the distance to the contact point. The change of
+    # L equals the time integral of that defect to round-off (measured 1.9e-19 against |dL| = 2.2e-9) ...
+    dl = l1 - l0
+    print(f"collisions {collisions}; |dP|/sum m|v| = {np.abs(p1 - p0).max() / p_scale:.2e}; |dL| = {np.linalg.norm(dl):.3e} "
+          f"= {np.linalg.norm(dl) / l_scale:.2e} of sum|L_i|, {np.linalg.norm(dl) / np.linalg.norm(l0):.2e} of |L0|; "
+          f"bound int sum delta|F_t| dt = {bound:.3e}; |dL - int defect| = {np.abs(dl - integral).max():.2e}")
+    assert np.abs(dl - integral).max() < 1e-12 * l_scale
+    # ... and is bounded by int sum delta |F_t| dt, itself of order (delta / R) x the angular impulse of
+    # the contact torques: measured 9.2e-5 of sum |L_i| (1.3e-3 of |L_0|) after 3000 steps, 537 collisions
+    assert np.linalg.norm(dl) <= bound
+    assert np.linalg.norm(dl) < 1e-3 * l_scale
+    assert np.linalg.norm(dl) > 1e3 * 1e-16 * l_scale  # a real, not a round-off, defect
+
+
+# --- 6. a sliding sphere starts to roll ---------------------------------------------------------------------
+def test_sliding_sphere_rolls_at_five_sevenths_of_its_speed():
+    mu, g, v0, radius = 0.3, 9.81, 1.0, 5.0e-3
+    mat = wd.Material(density=2500.0, youngs_modulus=5.0e7, poisson_ratio=0.25, restitution=0.5, friction=mu)
+    mass = 4.0 / 3.0 * np.pi * radius**3 * mat.density
+    rest = (3.0 * mass * g / (4.0 * pair_constants(mat, None).youngs * np.sqrt(radius))) ** (2.0 / 3.0)
+    scene = wd.Scene(gravity=(0.0, 0.0, -g))
+    scene.add_spheres([[0.0, 0.0, radius - rest]], radius, mat, velocities=[[v0, 0.0, 0.0]])  # at rest depth
+    scene.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0))
+    sim = wd.Simulation(scene, precision="float64")
+    t_roll = 2.0 * v0 / (7.0 * mu * g)
+    assert t_roll / sim.dt > 1000
+
+    def state_at(t):
+        sim.step(int(round(t / sim.dt)) - sim.steps)
+        return sim.state.velocities.numpy()[0], sim.state.angular_velocities.numpy()[0]
+
+    v, w = state_at(0.5 * t_roll)  # sliding: v = v0 - mu g t, R w_y = 5/2 mu g t
+    assert v[0] == pytest.approx(v0 - mu * g * sim.time, rel=1e-4)
+    assert w[1] * radius == pytest.approx(2.5 * mu * g * sim.time, rel=1e-3)
+    v, w = state_at(t_roll)
+    assert np.linalg.norm(v) == pytest.approx(5.0 / 7.0 * v0, rel=5e-3)
+    for t in (1.5 * t_roll, 3.0 * t_roll):
+        v, w = state_at(t)
+        assert np.linalg.norm(v) == pytest.approx(5.0 / 7.0 * v0, rel=5e-3)
+        assert abs(v[0] - w[1] * radius) < 1e-3 * abs(v[0])  # rolling without slip: v = w R
+        assert abs(v[1]) + abs(v[2]) < 1e-9 and abs(w[0]) + abs(w[2]) < 1e-9
+
+
+# --- 7. bad input ---------------------------------------------------------------------------------------------
+GOOD = dict(density=2500.0, youngs_modulus=5.0e7, poisson_ratio=0.25, restitution=0.5, friction=0.5)
+
+
+def _material(**change):
+    return wd.Material(**{**GOOD, **change})
+
+
+def _scene(positions=((0.0, 0.0, 0.0),), radii=1e-3, **kw):
+    scene = wd.Scene(gravity=(0.0, 0.0, -9.81))
+    scene.add_spheres(positions, radii, SOFT, **kw)
+    return scene
+
+
+BAD = [  # (what is built, name that the message must contain)
+    ("negative radius", lambda: _scene(radii=-1e-3), "radii"),
+    ("zero radius", lambda: _scene(radii=0.0), "radii"),
+    ("NaN radius", lambda: _scene(radii=np.nan), "radii"),
+    ("NaN position", lambda: _scene(positions=[[0.0, np.nan, 0.0]]), "positions"),
+    ("infinite velocity", lambda: _scene(velocities=[[np.inf, 0.0, 0.0]]), "velocities"),
+    ("positions (N, 2)", lambda: _scene(positions=np.zeros((4, 2))), "positions"),
+    ("positions (2, 3, 1)", lambda: _scene(positions=np.zeros((2, 3, 1))), "positions"),
+    ("radii of the wrong length", lambda: _scene(positions=np.zeros((3, 3)), radii=[1e-3, 1e-3]), "radii"),
+    ("poisson_ratio 0.5", lambda: _material(poisson_ratio=0.5), "poisson_ratio"),
+    ("poisson_ratio -0.1", lambda: _material(poisson_ratio=-0.1), "poisson_ratio"),
+    ("restitution 0", lambda: _material(restitution=0.0), "restitution"),
+    ("restitution 1.5", lambda: _material(restitution=1.5), "restitution"),
+    ("density 0", lambda: _material(density=0.0), "density"),
+    ("youngs_modulus NaN", lambda: _material(youngs_modulus=np.nan), "youngs_modulus"),
+    ("friction -0.1", lambda: _material(friction=-0.1), "friction"),
+    ("static_friction < friction", lambda: _material(friction=0.5, static_friction=0.4), "static_friction"),
+    ("rolling_friction -1", lambda: _material(rolling_friction=-1.0), "rolling_friction"),
+    ("zero wall normal", lambda: _scene().add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), "normal"),
+    ("NaN wall point", lambda: _scene().add_plane((0.0, np.nan, 0.0), (0.0, 0.0, 1.0)), "point"),
+    ("NaN gravity", lambda: wd.Scene(gravity=(0.0, 0.0, np.nan)), "gravity"),
+    ("dt 0", lambda: wd.Simulation(_scene(), dt=0.0), "dt"),
+    ("dt < 0", lambda: wd.Simulation(_scene(), dt=-1e-6), "dt"),
+    ("dt NaN", lambda: wd.Simulation(_scene(), dt=np.nan), "dt"),
+    ("precision float16", lambda: wd.Simulation(_scene(), precision="float16"), "precision"),
+    ("skin < 0", lambda: wd.Simulation(_scene(), skin=-1e-4), "skin"),
+    ("max_neighbors 0", lambda: wd.Simulation(_scene(), max_neighbors=0), "max_neighbors"),
+    ("max_overlap 0", lambda: wd.Simulation(_scene(), max_overlap=0.0), "max_overlap"),
+    ("damping 'foo'", lambda: wd.Simulation(_scene(), damping="foo"), "damping"),
+    ("empty scene", lambda: wd.Simulation(wd.Scene()), "spheres"),
+]
+
+
+@pytest.fixture
+def no_kernels(monkeypatch):
+    """Any kernel launch or grid build fails the test: validation must come first."""
+    def boom(*args, **kwargs):
+        raise AssertionError("a kernel ran before the input was rejected")
+    monkeypatch.setattr(wp, "launch", boom)
+    monkeypatch.setattr(wp.HashGrid, "build", boom)
+
+
+@pytest.mark.parametrize("what,build,name", BAD, ids=[b[0] for b in BAD])
+def test_bad_input_raises_value_error_naming_the_parameter(no_kernels, what, build, name):
+    with pytest.raises(ValueError, match=re.escape(name)):
+        build()
+
+
+def test_bad_step_counts_raise_value_error():
+    sim = wd.Simulation(_scene(), precision="float64")
+    for steps in (-1, 1.5):
+        with pytest.raises(ValueError, match="steps"):
+            sim.step(steps)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "BUG: Material rejects valid numpy scalars: materials._check requires isinstance(value, (int, float)), "
+    "so Material(density=np.float32(2500.0), ...) or np.int64 values raise 'density=np.float32(2500.0) is out "
+    "of range; allowed: > 0 kg/m^3' (np.float64 passes only because it subclasses float)"))
+def test_material_accepts_numpy_scalars():
+    for conv in (np.float32, np.int64):
+        m = wd.Material(density=conv(2500), youngs_modulus=conv(50_000_000), poisson_ratio=np.float32(0.25),
+                        restitution=np.float32(0.5), friction=np.float32(0.5))
+        assert float(m.density) == 2500.0
+
+
+# --- 8. blow-up detection ---------------------------------------------------------------------------------------
+GLASS = wd.Material(density=2800.0, youngs_modulus=4.8e10, poisson_ratio=0.2, restitution=0.9, friction=0.35)
+R8 = 0.01
+
+
+def _head_on(gap):
+    """Two glass spheres (R = 10 mm) approaching head-on at 10 m/s each, ``gap`` apart."""
+    scene = wd.Scene(gravity=(0.0, 0.0, 0.0))
+    scene.add_spheres([[-R8 - gap / 2, 0.0, 0.0], [R8 + gap / 2, 0.0, 0.0]], R8, GLASS,
+                      velocities=[[10.0, 0.0, 0.0], [-10.0, 0.0, 0.0]])
+    return scene
+
+
+@pytest.fixture(scope="module")
+def rayleigh_time():
+    return wd.Simulation(_head_on(1e-3), precision="float64").rayleigh_time
+
+
+def test_blow_up_raises_naming_particle_step_and_dt(rayleigh_time):
+    dt = 50.0 * rayleigh_time
+    approach = 20.0 * dt  # closing distance per step before contact
+    gap = 2.5 * approach
+    first_bad = int(np.floor((gap + 0.25 * R8) / approach)) + 1  # first step with overlap > 0.25 R
+    sim = wd.Simulation(_head_on(gap), precision="float64", dt=dt)  # check_every = 500
+    with pytest.raises(wd.SimulationError) as err:
+        sim.step(1000)
+    msg = str(err.value)
+    assert re.search(r"particle [01]\b", msg), msg
+    assert f"step {first_bad}" in msg, msg
+    assert "dt" in msg and "lower dt" in msg, msg
+    assert sim.steps == 500  # raised at the first check, after the first block of 500 steps
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "BUG (detection gap): with dt = 5 t_R a head-on glass collision at 2 x 10 m/s (e = 0.9) ends with both "
+    "spheres leaving at 179 m/s (kinetic energy x 320) and no SimulationError: the largest overlap is only "
+    "0.059 R, below max_overlap = 0.25, and nothing else checks dt against the Rayleigh time or the energy. "
+    "Measured exit speeds for dt/t_R = 1, 1.5, 2, 5, 10: 9.3, 14.3, 32.7, 179, 368 m/s (errors only from 20)"))
+def test_moderately_too_large_dt_is_not_silent(rayleigh_time):
+    dt = 5.0 * rayleigh_time
+    with pytest.raises((wd.SimulationError, ValueError)):
+        sim = wd.Simulation(_head_on(1e-3), precision="float64", dt=dt)
+        sim.step(int(3e-3 / dt))
+        assert np.abs(sim.state.velocities.numpy()).max() < 10.0, "the collision created energy"
