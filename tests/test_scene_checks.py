@@ -214,10 +214,6 @@ def test_bad_step_counts_raise_value_error():
             sim.step(steps)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: Material rejects valid numpy scalars: materials._check requires isinstance(value, (int, float)), "
-    "so Material(density=np.float32(2500.0), ...) or np.int64 values raise 'density=np.float32(2500.0) is out "
-    "of range; allowed: > 0 kg/m^3' (np.float64 passes only because it subclasses float)"))
 def test_material_accepts_numpy_scalars():
     for conv in (np.float32, np.int64):
         m = wd.Material(density=conv(2500), youngs_modulus=conv(50_000_000), poisson_ratio=np.float32(0.25),
@@ -258,14 +254,12 @@ def test_blow_up_raises_naming_particle_step_and_dt(rayleigh_time):
     assert sim.steps == 500  # raised at the first check, after the first block of 500 steps
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG (detection gap): with dt = 5 t_R a head-on glass collision at 2 x 10 m/s (e = 0.9) ends with both "
-    "spheres leaving at 179 m/s (kinetic energy x 320) and no SimulationError: the largest overlap is only "
-    "0.059 R, below max_overlap = 0.25, and nothing else checks dt against the Rayleigh time or the energy. "
-    "Measured exit speeds for dt/t_R = 1, 1.5, 2, 5, 10: 9.3, 14.3, 32.7, 179, 368 m/s (errors only from 20)"))
-def test_moderately_too_large_dt_is_not_silent(rayleigh_time):
-    dt = 5.0 * rayleigh_time
-    with pytest.raises((wd.SimulationError, ValueError)):
+@pytest.mark.parametrize("factor", [2.0, 5.0])
+def test_moderately_too_large_dt_is_not_silent(rayleigh_time, factor):
+    """dt = 2 and 5 t_R create energy in a head-on collision (exit speeds 43 and 179 m/s instead of 9):
+    the energy-budget detector stops the run, naming the cause."""
+    dt = factor * rayleigh_time
+    with pytest.raises(wd.SimulationError, match="energy runaway.*lower dt"):
         sim = wd.Simulation(_head_on(1e-3), precision="float64", dt=dt)
         sim.step(int(3e-3 / dt))
         assert np.abs(sim.state.velocities.numpy()).max() < 10.0, "the collision created energy"

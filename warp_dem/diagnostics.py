@@ -5,9 +5,10 @@ checked block of steps (never every step), and ``check`` turns it into an error 
 particle, the step and the likely cause.
 """
 
-from __future__ import annotations
+import functools
 
 import numpy as np
+import warp as wp
 
 REBUILD = 0  # 1: some particle moved more than skin/2, the neighbour list must be rebuilt
 REBUILDS = 1  # number of neighbour-list builds so far
@@ -44,6 +45,49 @@ def check(status: np.ndarray, capacity: int, dt: float, rayleigh_time: float, ma
         raise SimulationError(f"neighbour capacity exceeded: particle {status[OVERFLOW_PARTICLE] - 1} has "
                               f"{status[OVERFLOW_COUNT]} candidate neighbours but max_neighbors={capacity}; "
                               f"raise Simulation(..., max_neighbors=) to at least {status[OVERFLOW_COUNT]}")
+
+
+@functools.cache
+def make_energy_kernel(scalar):
+    """Kinetic (translation + spin) plus gravitational energy, summed in float64 on the device."""
+    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
+
+    @wp.kernel(module="unique")
+    def mechanical_energy(
+        particle_mass: wp.array(dtype=scalar),  # (N,) kg
+        particle_inv_inertia: wp.array(dtype=scalar),  # (N,) 1/(kg m^2)
+        gravity: vec3,  # m/s^2
+        positions: wp.array(dtype=vec3),
+        velocities: wp.array(dtype=vec3),
+        angular_velocities: wp.array(dtype=vec3),
+        energy: wp.array(dtype=wp.float64),  # (1,) J, accumulated
+    ):
+        i = wp.tid()
+        m = wp.float64(particle_mass[i])
+        v = velocities[i]
+        w = angular_velocities[i]
+        ke = wp.float64(0.5) * m * wp.float64(wp.dot(v, v))
+        ke += wp.float64(0.5) * wp.float64(wp.dot(w, w)) / wp.float64(particle_inv_inertia[i])
+        wp.atomic_add(energy, 0, ke - m * wp.float64(wp.dot(gravity, positions[i])))
+
+    return mechanical_energy
+
+
+def elastic_energy(x: np.ndarray, radius: np.ndarray, pairs: np.ndarray, youngs: np.ndarray, planes,
+                   wall_youngs) -> float:
+    """Hertz normal energy W = 8/15 E* sqrt(R*) delta^(5/2) [J] (physics-reference §2) of the touching
+    ``pairs`` (P,2) with E* ``youngs`` (P,), and of spheres touching ``planes`` [(point, normal)] with
+    E* ``wall_youngs`` (N, planes)."""
+    w = 0.0
+    if len(pairs):
+        i, j = pairs[:, 0], pairs[:, 1]
+        d = radius[i] + radius[j] - np.linalg.norm(x[i] - x[j], axis=1)
+        r = radius[i] * radius[j] / (radius[i] + radius[j])
+        w += float(np.sum(8.0 / 15.0 * youngs * np.sqrt(r) * np.clip(d, 0.0, None) ** 2.5))
+    for k, (p, n) in enumerate(planes):
+        d = np.clip(radius - (x - p) @ n, 0.0, None)
+        w += float(np.sum(8.0 / 15.0 * wall_youngs[:, k] * np.sqrt(radius) * d**2.5))
+    return w
 
 
 def kinetic_energy(mass: np.ndarray, radius: np.ndarray, v: np.ndarray, w: np.ndarray) -> float:

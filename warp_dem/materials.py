@@ -9,13 +9,14 @@ A perfectly rigid wall (``material=None``) drops its term: E* = E/(1 - nu^2), G*
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 from .restitution import beta_no_tension, zeta_viscous
 
 
-def _check(name: str, value: float, ok: bool, allowed: str) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and ok):
+def _check(name: str, value, ok, allowed: str) -> None:
+    if not (isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value) and ok):
         raise ValueError(f"Material: {name}={value!r} is out of range; allowed: {allowed}")
 
 
@@ -37,6 +38,11 @@ class Material:
     rolling_friction: float = 0.0
 
     def __post_init__(self):
+        for name in ("density", "youngs_modulus", "poisson_ratio", "restitution", "friction", "static_friction",
+                     "rolling_friction"):  # numpy scalars are welcome; store plain floats
+            value = getattr(self, name)
+            if isinstance(value, numbers.Real) and not isinstance(value, bool):
+                object.__setattr__(self, name, float(value))
         _check("density", self.density, self.density > 0, "> 0 kg/m^3")
         _check("youngs_modulus", self.youngs_modulus, self.youngs_modulus > 0, "> 0 Pa")
         _check("poisson_ratio", self.poisson_ratio, 0.0 <= self.poisson_ratio < 0.5, "0 <= poisson_ratio < 0.5")

@@ -19,7 +19,7 @@ from .model import Model
 from .physics.forces import make_force_kernel
 from .scene import Scene
 from .state import State
-from .timestep import automatic_dt, expected_impact_speed
+from .timestep import automatic_dt, expected_impact_speed, fall_heights
 
 
 class Simulation:
@@ -40,7 +40,8 @@ class Simulation:
     def __init__(self, scene: Scene, dt: float | None = None, device: str = "cpu", precision: str = "float32",
                  damping: str = "restitution", skin: float | None = None, max_neighbors: int | None = None,
                  max_overlap: float = 0.25, damping_reference_speed: float | None = None,
-                 check_every: int = 500, use_graph: bool = True, rolling: str = "epsd2"):
+                 check_every: int = 500, use_graph: bool = True, rolling: str = "epsd2",
+                 energy_tolerance: float = 0.05):
         if rolling not in ("cdt", "epsd2"):
             raise ValueError(f"rolling={rolling!r}; allowed: 'cdt', 'epsd2'")
         if damping not in ("restitution", "viscous"):
@@ -51,6 +52,7 @@ class Simulation:
             ("max_neighbors", max_neighbors, max_neighbors is None or max_neighbors >= 1, ">= 1, or None"),
             ("max_overlap", max_overlap, 0 < max_overlap <= 1, "0 < max_overlap <= 1"),
             ("check_every", check_every, check_every >= 1, ">= 1"),
+            ("energy_tolerance", energy_tolerance, energy_tolerance > 0, "> 0"),
             ("damping_reference_speed", damping_reference_speed,
              damping_reference_speed is None or damping_reference_speed > 0, "> 0 m/s, or None"),
         ]:
@@ -103,7 +105,11 @@ class Simulation:
         # initial neighbour list and forces at t = 0
         self.contacts.rebuild(st.positions, self.status)
         self._launch_forces()
-        self._check()
+        self._check(initial=True)
+        self._energy_kernel = dg.make_energy_kernel(s)
+        self._energy = wp.zeros(1, dtype=wp.float64, device=self.device)
+        self.energy_tolerance = float(energy_tolerance)
+        self._energy_bound, self._energy_scale = self._energy_budget()
         self._graphs = None
         if use_graph:
             self._graphs = self._capture()
@@ -166,8 +172,58 @@ class Simulation:
             wp.capture_launch(g["mid"])
         wp.capture_launch(g["close"])
 
-    def _check(self) -> None:
-        dg.check(self.status.numpy(), self.contacts.capacity, self.dt, self.rayleigh_time, self.max_overlap)
+    def _check(self, initial: bool = False) -> None:
+        """Read the device status word (once per ``check_every`` steps) and the energy budget."""
+        status = self.status.numpy()
+        if initial and (status[dg.OVERLAP_PARTICLE] or status[dg.WALL_PARTICLE]):
+            who = max(status[dg.OVERLAP_PARTICLE], status[dg.WALL_PARTICLE]) - 1
+            raise ValueError(f"positions: sphere {who} starts overlapping a neighbour or wall by more than "
+                             f"max_overlap={self.max_overlap} of its radius (or its centre is behind a wall)")
+        dg.check(status, self.contacts.capacity, self.dt, self.rayleigh_time, self.max_overlap)
+        if not initial:
+            self._check_energy()
+
+    def mechanical_energy(self) -> float:
+        """Kinetic plus gravitational energy [J] (potential zero at the origin), reduced on the device."""
+        m, st = self.model, self.state
+        self._energy.zero_()
+        wp.launch(self._energy_kernel, dim=m.num_particles, device=self.device,
+                  inputs=[m.particle_mass, m.particle_inv_inertia, m.gravity, st.positions, st.velocities,
+                          st.angular_velocities], outputs=[self._energy])
+        return float(self._energy.numpy()[0])
+
+    def _energy_budget(self) -> tuple[float, float]:
+        """Kinetic + gravitational energy can never exceed its initial value plus the initial elastic
+        energy: walls are at rest and every other force conserves or dissipates. Returns that bound and
+        an energy scale (initial kinetic + elastic + the potential energy of falling to the lowest sphere or floor)."""
+        m, sc = self.model, self.scene
+        x = self.state.positions.numpy().astype(np.float64)
+        c = self.contacts
+        k = c.capacity
+        cnt = np.minimum(c.neighbor_count.numpy(), k)
+        slot = np.arange(k)[None, :] < cnt[:, None]
+        i = np.repeat(np.arange(m.num_particles), k).reshape(-1, k)[slot]
+        j = c.neighbor_partner.numpy().reshape(-1, k)[slot]
+        mi = sc.material_index
+        youngs = np.array([[p.youngs for p in row] for row in m.pairs])[mi[i], mi[j]]
+        wall_youngs = (np.array([[p.youngs for p in row] for row in m.wall_pairs]).reshape(m.num_materials, -1)[mi]
+                       if m.num_planes else np.zeros((m.num_particles, 0)))
+        planes = [(p.point, p.normal) for p in sc.planes]
+        w0 = dg.elastic_energy(x, m.radius_np, np.stack([i, j], 1), youngs, planes, wall_youngs)
+        e0 = self.mechanical_energy()
+        fall = float(np.sum(m.mass_np * np.linalg.norm(sc.gravity) * fall_heights(sc)))
+        return e0 + w0, max(self.kinetic_energy() + w0 + fall, 1e-300)
+
+    def _check_energy(self) -> None:
+        e = self.mechanical_energy()
+        gain = (e - self._energy_bound) / self._energy_scale
+        if gain > self.energy_tolerance:
+            v = np.linalg.norm(self.state.velocities.numpy(), axis=1)
+            raise dg.SimulationError(
+                f"energy runaway: kinetic + gravitational energy exceeds its initial bound by {gain:.3g} of the "
+                f"scene's energy scale ({self._energy_scale:.3g} J) within steps {self.steps - self.check_every}-"
+                f"{self.steps}; fastest particle {int(np.argmax(v))} at {v.max():.3g} m/s; likely cause: dt="
+                f"{self.dt:.3g} s is too large (dt/t_R = {self.dt / self.rayleigh_time:.3g}); lower dt")
 
     # --- reporting -----------------------------------------------------------------------------
     @property

@@ -22,21 +22,26 @@ def hertz_time(m_eff, r_eff, youngs_eff, speed):
     return HERTZ_CONSTANT * (m_eff**2 / (r_eff * youngs_eff**2 * speed)) ** 0.2
 
 
+def fall_heights(scene: Scene) -> np.ndarray:
+    """How far each sphere can fall along gravity [m]: down to the lowest sphere or floor plane."""
+    g = np.asarray(scene.gravity)
+    gn = np.linalg.norm(g)
+    if gn == 0:
+        return np.zeros(scene.num_spheres)
+    down = g / gn
+    depth = scene.positions @ down  # grows downwards
+    lowest = depth.max()
+    for p in scene.planes:
+        if np.dot(p.normal, down) < -1e-12:  # a floor facing up against gravity
+            lowest = max(lowest, float(p.point @ down))
+    return np.clip(lowest - depth, 0.0, None)
+
+
 def expected_impact_speed(scene: Scene) -> float:
     """Fastest normal impact a scene can produce [m/s]: the largest initial surface speed plus the
     speed gained by falling through the scene's height along gravity (down to its lowest plane)."""
-    g = np.asarray(scene.gravity)
-    gn = np.linalg.norm(g)
     surface = np.linalg.norm(scene.velocities, axis=1) + scene.radii * np.linalg.norm(scene.angular_velocities, axis=1)
-    fall = 0.0
-    if gn > 0:
-        down = g / gn
-        depth = scene.positions @ down  # grows downwards
-        lowest = depth.max()
-        for p in scene.planes:
-            if np.dot(p.normal, down) < -1e-12:  # a floor facing up against gravity
-                lowest = max(lowest, float(p.point @ down))
-        fall = np.sqrt(2.0 * gn * max(lowest - depth.min(), 0.0))
+    fall = np.sqrt(2.0 * np.linalg.norm(scene.gravity) * fall_heights(scene).max())
     return float(surface.max() + fall)
 
 

@@ -54,6 +54,9 @@ SOLIDS = {
     "cast_iron": Solid(100e9, 0.25, 7000.0),  # test 3
     "al_alloy_033": Solid(70e9, 0.33, 2700.0),  # tests 4, 6, 7 ("Al alloy (0.33)")
     "copper": Solid(120e9, 0.35, 8900.0),  # test 7
+    "steel": Solid(208e9, 0.30, 7850.0),  # test 5
+    "polyethylene": Solid(1e9, 0.40, 1400.0),  # test 5
+    "nylon": Solid(2.5e9, 0.40, 1000.0),  # tests 6, 8
 }
 
 
