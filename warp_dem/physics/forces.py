@@ -68,14 +68,20 @@ def make_force_kernel(features: Features):
         for k in range(wp.min(neighbor_count[i], capacity)):
             j = neighbor_partner[base + k]
             d = positions[j] - x
-            dist = wp.length(d)
             rj = particle_radius[j]
-            overlap = ri + rj - dist
-            if overlap <= zero or dist <= zero:
-                contact_history[base + k] = xi_zero  # separated: the contact's history ends
+            reach = ri + rj
+            dist_sq = wp.length_sq(d)
+            if dist_sq >= reach * reach or dist_sq <= zero:
+                # not touching: the contact's history ends (written only if there is one, to save stores)
+                if wp.static(friction):
+                    if wp.length_sq(contact_history[base + k]) > zero:
+                        contact_history[base + k] = xi_zero
                 if wp.static(rolling):
-                    contact_rolling[base + k] = xi_zero
+                    if wp.length_sq(contact_rolling[base + k]) > zero:
+                        contact_rolling[base + k] = xi_zero
                 continue
+            dist = wp.sqrt(dist_sq)
+            overlap = reach - dist
             n = d / dist
             if overlap > max_overlap * wp.min(ri, rj):
                 wp.atomic_max(status, dg.OVERLAP_PARTICLE, i + 1)
@@ -103,28 +109,32 @@ def make_force_kernel(features: Features):
                 wp.atomic_sub(torques, j, m_r)
         if wp.static(walls):
             for p in range(num_planes):
+                h = i * num_planes + p
+                if ri <= wp.dot(x - plane_point[p], plane_normal[p]):  # not touching plane p
+                    if wp.static(friction):
+                        if wp.length_sq(wall_history[h]) > zero:
+                            wall_history[h] = xi_zero
+                    if wp.static(rolling):
+                        if wp.length_sq(wall_rolling[h]) > zero:
+                            wall_rolling[h] = xi_zero
+                    continue
                 c = wall_constants[particle_material[i] * num_planes + p]
                 overlap, n, f_n, f_t, xi = plane_law(x, ri, mi, v, w, plane_point[p], plane_normal[p],
-                                                     wall_history[i * num_planes + p], c[0], c[1], c[2],
-                                                     c[3], c[4], v_ref, dt)
-                wall_history[i * num_planes + p] = xi
-                if overlap > zero:
-                    if overlap > ri:
-                        wp.atomic_max(status, dg.WALL_PARTICLE, i + 1)
-                        wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
-                    elif overlap > max_overlap * ri:
-                        wp.atomic_max(status, dg.OVERLAP_PARTICLE, i + 1)
-                        wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
-                    f_i = f_i + f_t - f_n * n
-                    if wp.static(friction):
-                        t_i = t_i + ri * wp.cross(n, f_t)
+                                                     wall_history[h], c[0], c[1], c[2], c[3], c[4], v_ref, dt)
+                if wp.static(friction):
+                    wall_history[h] = xi
+                if overlap > ri:
+                    wp.atomic_max(status, dg.WALL_PARTICLE, i + 1)
+                    wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
+                elif overlap > max_overlap * ri:
+                    wp.atomic_max(status, dg.OVERLAP_PARTICLE, i + 1)
+                    wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
+                f_i = f_i + f_t - f_n * n
+                if wp.static(friction):
+                    t_i = t_i + ri * wp.cross(n, f_t)
                 if wp.static(rolling):
-                    m_r = xi_zero
-                    m_hist = xi_zero
-                    if overlap > zero:
-                        m_r, m_hist = rolling_law(n, overlap, w, wall_rolling[i * num_planes + p], ri, c[1], f_n,
-                                                  c[5], dt)
-                    wall_rolling[i * num_planes + p] = m_hist
+                    m_r, m_hist = rolling_law(n, overlap, w, wall_rolling[h], ri, c[1], f_n, c[5], dt)
+                    wall_rolling[h] = m_hist
                     t_i = t_i + m_r
         wp.atomic_add(forces, i, f_i)
         if wp.static(friction or rolling):
