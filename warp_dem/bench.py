@@ -33,6 +33,42 @@ def count_contacts(sim: Simulation) -> int:
     return pairs + walls
 
 
+def _cap_volume(r: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Volume of a sphere of radius r below a plane at height h above its bottom (0 <= h <= 2r)."""
+    h = np.clip(h, 0.0, 2.0 * r)
+    return np.pi * h * h * (3.0 * r - h) / 3.0
+
+
+def bed_statistics(sim: Simulation, z_range=(4e-3, 8e-3), margin: float = 2.4e-3) -> dict:
+    """Packing fraction and mean coordination number of the bed in the slab ``z_range`` [m], away from
+    the side walls by ``margin`` [m]. Sphere volume is cut exactly by the slab's planes; the
+    coordination counts sphere-sphere contacts of the spheres whose centres lie in the region."""
+    x = sim.state.positions.numpy().astype(np.float64)
+    r = sim.model.radius_np
+    lo, hi = x.min(0), x.max(0)
+    if sim.scene.planes:  # the box: the extent of the side planes
+        pts = np.array([p.point for p in sim.scene.planes])
+        lo[:2], hi[:2] = pts[:, :2].min(0), np.maximum(pts[:, :2].max(0), lo[:2])
+    x0, x1 = lo[:2] + margin, hi[:2] - margin
+    inside = np.all((x[:, :2] >= x0) & (x[:, :2] <= x1), axis=1)
+    z0, z1 = z_range
+    bottom = x[:, 2] - r
+    vol = _cap_volume(r, z1 - bottom) - _cap_volume(r, z0 - bottom)
+    area = float(np.prod(np.clip(x1 - x0, 0.0, None)))
+    phi = float(np.sum(vol[inside]) / (area * (z1 - z0))) if area > 0 else float("nan")
+    c = sim.contacts
+    k = c.capacity
+    count = np.minimum(c.neighbor_count.numpy(), k)
+    slot = np.arange(k)[None, :] < count[:, None]
+    i = np.repeat(np.arange(len(r)), k).reshape(-1, k)[slot]
+    j = c.neighbor_partner.numpy().reshape(-1, k)[slot]
+    touching = np.linalg.norm(x[i] - x[j], axis=1) < r[i] + r[j]
+    z_per = np.bincount(i[touching], minlength=len(r)) + np.bincount(j[touching], minlength=len(r))
+    region = inside & (x[:, 2] >= z0) & (x[:, 2] <= z1)
+    return {"packing_fraction": phi, "coordination": float(z_per[region].mean()) if region.any() else float("nan"),
+            "region_particles": int(region.sum())}
+
+
 def _peak_rss_bytes() -> int:
     return int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024  # Linux reports KiB
 
@@ -90,6 +126,7 @@ def run_bench(particles: int, steps: int = POUR_STEPS, precision: str = "float32
         "simulation_bytes_per_particle": sim.memory_bytes() / n,
         "device": str(sim.device), "precision": precision,
     }
+    out.update(bed_statistics(sim))
     if profile_steps:
         out["profile"] = profile(sim, profile_steps)
     return out
@@ -106,6 +143,8 @@ def format_bench(r: dict) -> str:
         f"  neighbour rebuilds      {r['rebuilds']}",
         f"  peak memory (RSS)       {r['peak_memory_bytes'] / 2**20:.1f} MiB; simulation arrays "
         f"{r['simulation_bytes_per_particle']:.0f} B/particle",
+        f"  bed at z 4-8 mm         packing fraction {r['packing_fraction']:.4f}, coordination "
+        f"{r['coordination']:.3f} ({r['region_particles']} spheres)",
     ]
     for name, p in r.get("profile", {}).items():
         lines.append(f"  profile {name:<10} {p['calls']:6d} calls  {1e3 * p['seconds_per_call']:.4f} ms/call")

@@ -21,7 +21,10 @@ def _bench(args) -> int:
 
     from .bench import format_bench, run_bench
 
-    r = run_bench(args.particles, args.steps, args.precision, args.device, profile_steps=args.profile)
+    options = {"use_graph": not args.no_graph}
+    if args.skin is not None:
+        options["skin"] = args.skin
+    r = run_bench(args.particles, args.steps, args.precision, args.device, profile_steps=args.profile, **options)
     print(json.dumps(r) if args.json else format_bench(r))
     return 0
 
@@ -52,6 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--profile", type=int, nargs="?", const=200, default=0, metavar="STEPS",
                    help="also time each kernel over STEPS eager steps after the timed run [200]")
+    b.add_argument("--skin", type=float, default=None,
+                   help="neighbour-list skin [m]; 0 rebuilds the list every step [0.2 x radius]")
+    b.add_argument("--no-graph", action="store_true", help="launch kernels one by one instead of a captured graph")
     b.set_defaults(func=_bench)
     return p
 
