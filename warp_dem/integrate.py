@@ -18,7 +18,7 @@ from . import diagnostics as dg
 
 
 @functools.cache
-def make_integrate_kernel(scalar, rotation: bool = True):
+def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False):
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     quat = wp.quatd if scalar == wp.float64 else wp.quat
 
@@ -30,6 +30,7 @@ def make_integrate_kernel(scalar, rotation: bool = True):
         kick_dt: scalar,  # s
         drift_dt: scalar,  # s; 0 for a closing half kick
         half_skin_sq: scalar,  # (skin/2)^2 [m^2]: moving further than this triggers a rebuild
+        predict_dt: scalar,  # dt/2: the predicted velocity is v + predict_dt a ("verlet_predicted")
         position_at_build: wp.array(dtype=vec3),  # (N,) m
         forces: wp.array(dtype=vec3),  # (N,) N; zeroed after a drift, ready for the next force pass
         torques: wp.array(dtype=vec3),  # (N,) N m
@@ -37,17 +38,25 @@ def make_integrate_kernel(scalar, rotation: bool = True):
         velocities: wp.array(dtype=vec3),  # (N,) m/s
         angular_velocities: wp.array(dtype=vec3),  # (N,) rad/s
         orientations: wp.array(dtype=quat),  # (N,) unit quaternions
+        velocities_predicted: wp.array(dtype=vec3),  # (N,) m/s, written only when predicting
+        angular_velocities_predicted: wp.array(dtype=vec3),  # (N,) rad/s
         status: wp.array(dtype=wp.int32),
     ):
         i = wp.tid()
         zero = scalar(0.0)
-        v = velocities[i] + kick_dt * (forces[i] * particle_inv_mass[i] + gravity)
+        a = forces[i] * particle_inv_mass[i] + gravity
+        v = velocities[i] + kick_dt * a
         velocities[i] = v
         w = angular_velocities[i]
+        alpha = vec3(zero, zero, zero)
         if wp.static(rotation):
-            w = w + kick_dt * (torques[i] * particle_inv_inertia[i])
+            alpha = torques[i] * particle_inv_inertia[i]
+            w = w + kick_dt * alpha
             angular_velocities[i] = w
         if drift_dt > zero:
+            if wp.static(predict):
+                velocities_predicted[i] = v + predict_dt * a
+                angular_velocities_predicted[i] = w + predict_dt * alpha
             x = positions[i] + drift_dt * v
             positions[i] = x
             angle = wp.length(w) * drift_dt

@@ -26,6 +26,13 @@ class Features:
     walls: bool  # the scene has planes
     damping: str  # "restitution" or "viscous"
     rolling: str = ""  # "", "cdt" or "epsd2": rolling resistance, compiled in only when some mu_r > 0
+    integrator: str = "verlet"  # "verlet", "euler" (symplectic) or "verlet_predicted"
+    single_material: bool = False  # one pair-constant row for every contact: no per-pair lookups
+
+    @property
+    def predicted(self) -> bool:
+        """Dashpots see a predicted full-step velocity v_(n+1/2) + dt/2 a_n instead of v_(n+1/2)."""
+        return self.integrator == "verlet_predicted"
 
     @property
     def rotation(self) -> bool:
@@ -53,7 +60,7 @@ class Model:
     """Static arrays of a simulation (shapes, dtypes and units stated where they are made)."""
 
     def __init__(self, scene: Scene, precision: str = "float32", damping: str = "restitution", device="cpu",
-                 rolling: str = "epsd2"):
+                 rolling: str = "epsd2", integrator: str = "verlet"):
         if precision not in ("float32", "float64"):
             raise ValueError(f"precision={precision!r}; allowed: 'float32', 'float64'")
         if scene.num_spheres == 0:
@@ -72,7 +79,8 @@ class Model:
         friction = any(c.static_friction > 0 for row in pairs + walls for c in row)
         rolls = any(c.rolling_friction > 0 for row in pairs + walls for c in row)
         self.features = Features(scalar=scalar, friction=friction, walls=npl > 0, damping=damping,
-                                 rolling=rolling if rolls else "")
+                                 rolling=rolling if rolls else "", integrator=integrator,
+                                 single_material=nm == 1)
         self.device = device
         self.num_particles = scene.num_spheres
         self.num_materials = nm

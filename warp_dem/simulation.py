@@ -22,11 +22,17 @@ from .state import State
 from .timestep import automatic_dt, expected_impact_speed, fall_heights
 
 
+INTEGRATORS = ("verlet", "euler", "verlet_predicted")
+
+
 class Simulation:
     """A running DEM simulation of a ``Scene``.
 
     dt: time step [s]; None picks min(0.2 t_R, t_H/20) (see ``timestep.automatic_dt``).
     precision: "float32" or "float64" for the state and the contact history.
+    integrator: "verlet" (velocity Verlet; dashpots see the half-step velocity, as LAMMPS/LIGGGHTS),
+        "verlet_predicted" (dashpots see v_(n+1/2) + dt/2 a_n, closer to the full-step velocity) or
+        "euler" (symplectic Euler: kick with the old forces, then drift).
     rolling: rolling-resistance model when some material has rolling_friction > 0: "epsd2" (elastic-plastic
         spring, holds a sphere at rest) or "cdt" (constant directional torque); see physics/rolling.py.
     damping: "restitution" (Tsuji form, e independent of impact speed) or "viscous" (the seed
@@ -41,7 +47,9 @@ class Simulation:
                  damping: str = "restitution", skin: float | None = None, max_neighbors: int | None = None,
                  max_overlap: float = 0.25, damping_reference_speed: float | None = None,
                  check_every: int = 500, use_graph: bool = True, rolling: str = "epsd2",
-                 energy_tolerance: float = 0.05):
+                 energy_tolerance: float = 0.05, integrator: str = "verlet"):
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator={integrator!r}; allowed: {INTEGRATORS}")
         if rolling not in ("cdt", "epsd2"):
             raise ValueError(f"rolling={rolling!r}; allowed: 'cdt', 'epsd2'")
         if damping not in ("restitution", "viscous"):
@@ -61,7 +69,7 @@ class Simulation:
         wp.init()
         self.device = wp.get_device(device)
         self.scene = scene
-        self.model = Model(scene, precision, damping, self.device, rolling)
+        self.model = Model(scene, precision, damping, self.device, rolling, integrator)
         self.state = State(self.model, scene)
         m, f = self.model, self.model.features
         auto_dt, self.rayleigh_time = automatic_dt(m, scene)
@@ -83,25 +91,33 @@ class Simulation:
         self.status = wp.array(status, dtype=wp.int32, device=self.device)
 
         s = f.scalar
-        self._integrate = make_integrate_kernel(s, rotation=f.rotation)
+        self._integrate = make_integrate_kernel(s, rotation=f.rotation, predict=f.predicted)
         self._forces = make_force_kernel(f)
         st, c = self.state, self.contacts
         self._force_args = [m.particle_radius, m.particle_mass, m.particle_material, m.pair_constants,
                             m.num_materials, m.plane_point, m.plane_normal, m.wall_constants, m.num_planes,
                             s(v_ref), s(self.dt), s(self.max_overlap), st.positions, st.velocities,
-                            st.angular_velocities, c.neighbor_count, c.neighbor_partner, c.capacity,
+                            st.angular_velocities, st.velocities_predicted, st.angular_velocities_predicted,
+                            c.neighbor_count, c.neighbor_partner, c.capacity,
                             c.contact_history, c.wall_history, c.contact_rolling, c.wall_rolling,
                             st.forces, st.torques, self.status]
         half_skin_sq = s((0.5 * self.skin) ** 2)
 
         def integrate_args(kick, drift):
             return [m.particle_inv_mass, m.particle_inv_inertia, m.gravity, s(kick), s(drift), half_skin_sq,
-                    c.position_at_build, st.forces, st.torques, st.positions, st.velocities,
-                    st.angular_velocities, st.orientations, self.status]
+                    s(0.5 * self.dt), c.position_at_build, st.forces, st.torques, st.positions, st.velocities,
+                    st.angular_velocities, st.orientations, st.velocities_predicted,
+                    st.angular_velocities_predicted, self.status]
 
-        self._open_args = integrate_args(0.5 * self.dt, self.dt)
+        # velocity Verlet: kick dt/2, drift, forces, kick dt/2 (consecutive half kicks fused); symplectic
+        # Euler: kick dt with the forces of the previous positions, then drift (no closing kick)
+        euler = integrator == "euler"
+        self._open_args = integrate_args(self.dt if euler else 0.5 * self.dt, self.dt)
         self._mid_args = integrate_args(self.dt, self.dt)
-        self._close_args = integrate_args(0.5 * self.dt, 0.0)
+        self._close_args = integrate_args(0.0 if euler else 0.5 * self.dt, 0.0)
+        if f.predicted:  # at t = 0 the dashpots see the initial velocities
+            wp.copy(st.velocities_predicted, st.velocities)
+            wp.copy(st.angular_velocities_predicted, st.angular_velocities)
         # initial neighbour list and forces at t = 0
         self.contacts.rebuild(st.positions, self.status)
         self._launch_forces()

@@ -27,3 +27,7 @@ class State:
         self.orientations = wp.array(q, dtype=f.quat, device=dev)  # unit quaternions (x, y, z, w)
         self.forces = wp.zeros(n, dtype=f.vec3, device=dev)  # N, contact forces (gravity is added when integrating)
         self.torques = wp.zeros(n, dtype=f.vec3, device=dev)  # N m
+        # predicted full-step velocities the dashpots see ("verlet_predicted" only; length 1 otherwise)
+        npred = n if f.predicted else 1
+        self.velocities_predicted = wp.zeros(npred, dtype=f.vec3, device=dev)  # m/s
+        self.angular_velocities_predicted = wp.zeros(npred, dtype=f.vec3, device=dev)  # rad/s

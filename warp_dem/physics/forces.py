@@ -20,8 +20,9 @@ from .walls import make_plane_law
 def make_force_kernel(features: Features):
     scalar, vec3, pvec = features.scalar, features.vec3, features.pair_vec
     friction, walls = features.friction, features.walls
-    pair_law = make_pair_law(scalar, friction, features.damping)
-    plane_law = make_plane_law(scalar, friction, features.damping)
+    predicted, single = features.predicted, features.single_material
+    pair_law = make_pair_law(scalar, friction, features.damping, damper_velocity=True)
+    plane_law = make_plane_law(scalar, friction, features.damping, damper_velocity=True)
     rolling = bool(features.rolling)
     rolling_law = make_rolling_law(scalar, features.rolling or "cdt")
 
@@ -42,6 +43,8 @@ def make_force_kernel(features: Features):
         positions: wp.array(dtype=vec3),  # (N,) m
         velocities: wp.array(dtype=vec3),  # (N,) m/s
         angular_velocities: wp.array(dtype=vec3),  # (N,) rad/s
+        velocities_predicted: wp.array(dtype=vec3),  # (N,) m/s, seen by the dashpots ("verlet_predicted")
+        angular_velocities_predicted: wp.array(dtype=vec3),  # (N,) rad/s
         neighbor_count: wp.array(dtype=wp.int32),  # (N,)
         neighbor_partner: wp.array(dtype=wp.int32),  # (N*K,)
         capacity: int,  # K
@@ -59,9 +62,15 @@ def make_force_kernel(features: Features):
         x = positions[i]
         v = velocities[i]
         w = angular_velocities[i]
+        v_d = v
+        w_d = w
+        if wp.static(predicted):
+            v_d = velocities_predicted[i]
+            w_d = angular_velocities_predicted[i]
         ri = particle_radius[i]
         mi = particle_mass[i]
         row = particle_material[i] * num_materials
+        c = pair_constants[0]  # the only row of a one-material scene
         f_i = vec3(zero, zero, zero)
         t_i = vec3(zero, zero, zero)
         base = i * capacity
@@ -87,11 +96,17 @@ def make_force_kernel(features: Features):
                 wp.atomic_max(status, dg.OVERLAP_PARTICLE, i + 1)
                 wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
             mj = particle_mass[j]
-            c = pair_constants[row + particle_material[j]]
+            if wp.static(not single):
+                c = pair_constants[row + particle_material[j]]
             v_c = v - velocities[j]
             if wp.static(friction):
                 v_c = v_c + wp.cross(ri * w + rj * angular_velocities[j], n)
-            f_n, f_t, xi = pair_law(n, overlap, v_c, contact_history[base + k], ri * rj / (ri + rj),
+            v_cd = v_c
+            if wp.static(predicted):
+                v_cd = v_d - velocities_predicted[j]
+                if wp.static(friction):
+                    v_cd = v_cd + wp.cross(ri * w_d + rj * angular_velocities_predicted[j], n)
+            f_n, f_t, xi = pair_law(n, overlap, v_c, v_cd, contact_history[base + k], ri * rj / (ri + rj),
                                     mi * mj / (mi + mj), c[0], c[1], c[2], c[3], c[4], v_ref, dt)
             contact_history[base + k] = xi
             f = f_t - f_n * n
@@ -118,9 +133,9 @@ def make_force_kernel(features: Features):
                         if wp.length_sq(wall_rolling[h]) > zero:
                             wall_rolling[h] = xi_zero
                     continue
-                c = wall_constants[particle_material[i] * num_planes + p]
-                overlap, n, f_n, f_t, xi = plane_law(x, ri, mi, v, w, plane_point[p], plane_normal[p],
-                                                     wall_history[h], c[0], c[1], c[2], c[3], c[4], v_ref, dt)
+                cw = wall_constants[particle_material[i] * num_planes + p]
+                overlap, n, f_n, f_t, xi = plane_law(x, ri, mi, v, w, v_d, w_d, plane_point[p], plane_normal[p],
+                                                     wall_history[h], cw[0], cw[1], cw[2], cw[3], cw[4], v_ref, dt)
                 if wp.static(friction):
                     wall_history[h] = xi
                 if overlap > ri:
@@ -133,7 +148,7 @@ def make_force_kernel(features: Features):
                 if wp.static(friction):
                     t_i = t_i + ri * wp.cross(n, f_t)
                 if wp.static(rolling):
-                    m_r, m_hist = rolling_law(n, overlap, w, wall_rolling[h], ri, c[1], f_n, c[5], dt)
+                    m_r, m_hist = rolling_law(n, overlap, w, wall_rolling[h], ri, cw[1], f_n, cw[5], dt)
                     wall_rolling[h] = m_hist
                     t_i = t_i + m_r
         wp.atomic_add(forces, i, f_i)

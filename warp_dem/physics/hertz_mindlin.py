@@ -26,11 +26,15 @@ import warp as wp
 
 
 @functools.cache
-def make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "restitution"):
+def make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "restitution",
+                  damper_velocity: bool = False):
     """Return ``pair_law(normal, overlap, v_contact, xi, r_eff, m_eff, youngs, shear, damping,
     mu_s, mu_k, v_ref, dt) -> (f_n, f_t, xi_new)`` for ``scalar`` (wp.float32 or wp.float64).
 
     ``friction=False`` compiles the frictionless law (f_t = 0, no history); ``damping`` selects the form.
+    ``damper_velocity=True`` returns the law with one more argument after ``v_contact``: ``v_damp``, the
+    contact velocity the dashpots see (e.g. a predicted full-step velocity), while the spring still
+    integrates ``v_contact`` (the half-step velocity, the exact mid-step displacement rate).
     """
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     viscous = damping == "viscous"
@@ -38,10 +42,11 @@ def make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "rest
         raise ValueError(f"damping={damping!r}; allowed: 'restitution', 'viscous'")
 
     @wp.func
-    def pair_law(
+    def pair_law_split(
         normal: vec3,  # unit, from i to j
         overlap: scalar,  # delta > 0 [m]
         v_contact: vec3,  # contact-point velocity of i relative to j [m/s]
+        v_damp: vec3,  # the same, as seen by the dashpots [m/s]
         xi: vec3,  # tangential spring at the previous step [m]
         r_eff: scalar,  # R* [m]
         m_eff: scalar,  # m* [kg]
@@ -54,7 +59,7 @@ def make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "rest
         dt: scalar,  # [s]
     ):
         zero = scalar(0.0)
-        v_n = wp.dot(v_contact, normal)  # d(delta)/dt, > 0 while approaching
+        v_n = wp.dot(v_damp, normal)  # d(delta)/dt, > 0 while approaching
         a = wp.sqrt(r_eff * overlap)  # contact radius
         f_elastic = scalar(4.0) / scalar(3.0) * youngs * a * overlap
         c_n = zero
@@ -70,7 +75,8 @@ def make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "rest
         f_t = vec3(zero, zero, zero)
         xi_new = vec3(zero, zero, zero)
         if wp.static(friction):
-            v_t = v_contact - v_n * normal
+            v_t = v_contact - wp.dot(v_contact, normal) * normal
+            v_t_damp = v_damp - v_n * normal
             # rotate the stored spring into the current tangent plane, keeping its length
             xi_len = wp.length(xi)
             xi_p = xi - wp.dot(xi, normal) * normal
@@ -83,12 +89,34 @@ def make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "rest
             k_t = scalar(8.0) * shear * a
             if wp.static(not viscous):
                 c_t = damping * wp.sqrt(k_t * m_eff)
-            f_t = -k_t * xi_new - c_t * v_t
+            f_t = -k_t * xi_new - c_t * v_t_damp
             f_t_len = wp.length(f_t)
             if f_t_len > mu_s * f_n:
                 if f_t_len > zero:
                     f_t = f_t * (mu_k * f_n / f_t_len)
-                xi_new = -(f_t + c_t * v_t) / k_t
+                xi_new = -(f_t + c_t * v_t_damp) / k_t
         return f_n, f_t, xi_new
+
+    if damper_velocity:
+        return pair_law_split
+
+    @wp.func
+    def pair_law(
+        normal: vec3,
+        overlap: scalar,
+        v_contact: vec3,
+        xi: vec3,
+        r_eff: scalar,
+        m_eff: scalar,
+        youngs: scalar,
+        shear: scalar,
+        damping: scalar,
+        mu_s: scalar,
+        mu_k: scalar,
+        v_ref: scalar,
+        dt: scalar,
+    ):
+        return pair_law_split(normal, overlap, v_contact, v_contact, xi, r_eff, m_eff, youngs, shear, damping,
+                              mu_s, mu_k, v_ref, dt)
 
     return pair_law
