@@ -21,7 +21,7 @@ from .model import Model
 
 
 @functools.cache
-def make_build_kernel(scalar, rolling_history: bool = False):
+def make_build_kernel(scalar, history: bool = True, rolling_history: bool = False):
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
 
     @wp.kernel(module="unique")
@@ -55,17 +55,20 @@ def make_build_kernel(scalar, rolling_history: bool = False):
                 reach = ri + particle_radius[j] + skin
                 if wp.length_sq(positions[j] - x) < reach * reach:
                     if n < capacity:
-                        h = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
-                        hr = h
-                        for k in range(n_old):
-                            if old_partner[base + k] == j:
-                                h = old_history[base + k]
-                                if wp.static(rolling_history):
-                                    hr = old_rolling[base + k]
                         new_partner[base + n] = j
-                        new_history[base + n] = h
-                        if wp.static(rolling_history):
-                            new_rolling[base + n] = hr
+                        if wp.static(history or rolling_history):
+                            h = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+                            hr = h
+                            for k in range(n_old):
+                                if old_partner[base + k] == j:
+                                    if wp.static(history):
+                                        h = old_history[base + k]
+                                    if wp.static(rolling_history):
+                                        hr = old_rolling[base + k]
+                            if wp.static(history):
+                                new_history[base + n] = h
+                            if wp.static(rolling_history):
+                                new_rolling[base + n] = hr
                     n += 1
         new_count[i] = n
         position_at_build[i] = x
@@ -88,7 +91,8 @@ class Contacts:
         k = self.capacity
         self.neighbor_count = wp.zeros(n, dtype=wp.int32, device=dev)  # (N,) candidates of i (j > i)
         self.neighbor_partner = wp.zeros(n * k, dtype=wp.int32, device=dev)  # (N*K,) partner index j
-        self.contact_history = wp.zeros(n * k, dtype=f.vec3, device=dev)  # (N*K,) m, tangential spring
+        nh = n * k if f.friction else 1  # frictionless scenes keep no tangential history
+        self.contact_history = wp.zeros(nh, dtype=f.vec3, device=dev)  # (N*K,) m, tangential spring
         self._count = wp.zeros_like(self.neighbor_count)  # scratch of the same shapes for the rebuild
         self._partner = wp.zeros_like(self.neighbor_partner)
         self._history = wp.zeros_like(self.contact_history)
@@ -97,12 +101,12 @@ class Contacts:
         self._rolling = wp.zeros_like(self.contact_rolling)
         self.position_at_build = wp.zeros(n, dtype=f.vec3, device=dev)  # (N,) m
         p = max(model.num_planes, 1)
-        self.wall_history = wp.zeros(n * p, dtype=f.vec3, device=dev)  # (N*P,) m, spring per sphere-plane pair
+        self.wall_history = wp.zeros(n * p if f.friction else 1, dtype=f.vec3, device=dev)  # (N*P,) m, per sphere-plane
         self.wall_rolling = wp.zeros(n * p if f.rolling_history else 1, dtype=f.vec3, device=dev)  # (N*P,) N m
         # Hash grid sized to the scene: a periodic hash, so particles leaving the box stay correct.
         self.cell = 2.0 * model.radius_max + self.skin
         self._grid_dims = None
-        self._kernel = make_build_kernel(f.scalar, f.rolling_history)
+        self._kernel = make_build_kernel(f.scalar, f.friction, f.rolling_history)
         self.grid = None
 
     def size_grid(self, positions_np: np.ndarray) -> None:
@@ -124,7 +128,8 @@ class Contacts:
                            status])
         wp.copy(self.neighbor_count, self._count)
         wp.copy(self.neighbor_partner, self._partner)
-        wp.copy(self.contact_history, self._history)
+        if m.features.friction:
+            wp.copy(self.contact_history, self._history)
         if m.features.rolling_history:
             wp.copy(self.contact_rolling, self._rolling)
 

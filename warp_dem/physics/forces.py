@@ -106,9 +106,13 @@ def make_force_kernel(features: Features):
                 v_cd = v_d - velocities_predicted[j]
                 if wp.static(friction):
                     v_cd = v_cd + wp.cross(ri * w_d + rj * angular_velocities_predicted[j], n)
-            f_n, f_t, xi = pair_law(n, overlap, v_c, v_cd, contact_history[base + k], ri * rj / (ri + rj),
+            xi_old = xi_zero
+            if wp.static(friction):
+                xi_old = contact_history[base + k]
+            f_n, f_t, xi = pair_law(n, overlap, v_c, v_cd, xi_old, ri * rj / (ri + rj),
                                     mi * mj / (mi + mj), c[0], c[1], c[2], c[3], c[4], v_ref, dt)
-            contact_history[base + k] = xi
+            if wp.static(friction):
+                contact_history[base + k] = xi
             f = f_t - f_n * n
             f_i = f_i + f
             wp.atomic_sub(forces, j, f)
@@ -134,8 +138,11 @@ def make_force_kernel(features: Features):
                             wall_rolling[h] = xi_zero
                     continue
                 cw = wall_constants[particle_material[i] * num_planes + p]
+                xw_old = xi_zero
+                if wp.static(friction):
+                    xw_old = wall_history[h]
                 overlap, n, f_n, f_t, xi = plane_law(x, ri, mi, v, w, v_d, w_d, plane_point[p], plane_normal[p],
-                                                     wall_history[h], cw[0], cw[1], cw[2], cw[3], cw[4], v_ref, dt)
+                                                     xw_old, cw[0], cw[1], cw[2], cw[3], cw[4], v_ref, dt)
                 if wp.static(friction):
                     wall_history[h] = xi
                 if overlap > ri:
