@@ -24,6 +24,7 @@ def make_force_kernel(features: Features):
     pair_law = make_pair_law(scalar, friction, features.damping, damper_velocity=True)
     plane_law = make_plane_law(scalar, friction, features.damping, damper_velocity=True)
     rolling = bool(features.rolling)
+    spring = features.rolling_history  # the rolling model keeps a spring per contact (epsd2)
     rolling_law = make_rolling_law(scalar, features.rolling or "cdt")
 
     @wp.kernel(module="unique")
@@ -85,7 +86,7 @@ def make_force_kernel(features: Features):
                 if wp.static(friction):
                     if wp.length_sq(contact_history[base + k]) > zero:
                         contact_history[base + k] = xi_zero
-                if wp.static(rolling):
+                if wp.static(spring):
                     if wp.length_sq(contact_rolling[base + k]) > zero:
                         contact_rolling[base + k] = xi_zero
                 continue
@@ -121,9 +122,13 @@ def make_force_kernel(features: Features):
                 t_i = t_i + ri * tn
                 wp.atomic_add(torques, j, rj * tn)
             if wp.static(rolling):
-                m_r, m_hist = rolling_law(n, overlap, w - angular_velocities[j], contact_rolling[base + k],
-                                          ri * rj / (ri + rj), c[1], f_n, c[5], dt)
-                contact_rolling[base + k] = m_hist
+                m_old = xi_zero
+                if wp.static(spring):
+                    m_old = contact_rolling[base + k]
+                m_r, m_hist = rolling_law(n, overlap, w - angular_velocities[j], m_old, ri * rj / (ri + rj), c[1],
+                                          f_n, c[5], dt)
+                if wp.static(spring):
+                    contact_rolling[base + k] = m_hist
                 t_i = t_i + m_r
                 wp.atomic_sub(torques, j, m_r)
         if wp.static(walls):
@@ -133,7 +138,7 @@ def make_force_kernel(features: Features):
                     if wp.static(friction):
                         if wp.length_sq(wall_history[h]) > zero:
                             wall_history[h] = xi_zero
-                    if wp.static(rolling):
+                    if wp.static(spring):
                         if wp.length_sq(wall_rolling[h]) > zero:
                             wall_rolling[h] = xi_zero
                     continue
@@ -155,8 +160,12 @@ def make_force_kernel(features: Features):
                 if wp.static(friction):
                     t_i = t_i + ri * wp.cross(n, f_t)
                 if wp.static(rolling):
-                    m_r, m_hist = rolling_law(n, overlap, w, wall_rolling[h], ri, cw[1], f_n, cw[5], dt)
-                    wall_rolling[h] = m_hist
+                    mw_old = xi_zero
+                    if wp.static(spring):
+                        mw_old = wall_rolling[h]
+                    m_r, m_hist = rolling_law(n, overlap, w, mw_old, ri, cw[1], f_n, cw[5], dt)
+                    if wp.static(spring):
+                        wall_rolling[h] = m_hist
                     t_i = t_i + m_r
         wp.atomic_add(forces, i, f_i)
         if wp.static(friction or rolling):
