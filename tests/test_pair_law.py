@@ -8,7 +8,8 @@ The reference below is written from the formulas (physics-reference §1.1, §3.1
   c_t = D sqrt(k_t m*); "viscous": c_n = c_t = D (k_n/m*)^(2/5) v_ref^(1/5) m*;
 * k_t = 8 G* a; the old spring is projected on the tangent plane (n x (xi x n)) and rescaled to |xi|;
   xi_trial = xi_rot + v_t dt, F_trial = -k_t xi_trial - c_t v_t;
-* Coulomb: if |F_trial| > mu_s F_n the force is F_trial scaled to mu_k F_n and xi = -(F_t + c_t v_t)/k_t.
+* Coulomb: if |F_trial| > mu_s F_n the force is F_trial scaled to mu_k F_n and xi = -F_t/k_t (the spring
+  alone carries the capped force, as LIGGGHTS `history` rescales it).
 
 Each Warp function is called from one kernel per scalar type (the variant is picked at run time) so the
 file compiles only three small kernels (pair law float64 and float32, plane law float64).
@@ -234,7 +235,7 @@ def ref_pair(c, friction, damping):
     slide = f_trial_len > cap_s
     ratio = np.divide(c["mu_k"] * f_n, f_trial_len, out=np.zeros(count), where=f_trial_len > 0.0)
     f_t = np.where(slide[:, None], f_trial * ratio[:, None], f_trial)
-    xi_new = np.where(slide[:, None], -(f_t + c_t[:, None] * v_t) / k_t[:, None], xi_trial)
+    xi_new = np.where(slide[:, None], -f_t / k_t[:, None], xi_trial)
     margin = np.divide(np.abs(f_trial_len - cap_s), np.maximum(f_trial_len, cap_s),
                        out=np.full(count, np.inf), where=np.maximum(f_trial_len, cap_s) > 0.0)
     # Error scales: the size of the terms each output is built from, including the two ill-conditioned
@@ -503,7 +504,7 @@ def test_stick_first_step(damping):
 
 @pytest.mark.parametrize("damping", ["restitution", "viscous"])
 def test_slide_caps_force_and_rescales_spring(damping):
-    """(b) gross sliding: |F_t| = mu_k F_n, F_t along the trial force, -k_t xi - c_t v_t = F_t."""
+    """(b) gross sliding: |F_t| = mu_k F_n, F_t along the trial force, the spring carries it: -k_t xi = F_t."""
     rng = np.random.default_rng(4)
     count = 500
     c = random_pair_cases(rng, count, damping)
@@ -525,9 +526,7 @@ def test_slide_caps_force_and_rescales_spring(damping):
     trial = info["f_trial"]
     cos = _dot(f_t, trial) / (_norm(f_t) * _norm(trial))
     assert np.abs(cos - 1.0).max() < 1e-12
-    back = -k_t[:, None] * xi_new - c_t[:, None] * v_t
-    scale = _norm(f_t) + c_t * _norm(v_t)  # the two terms of the sum
-    assert rel_err(back, f_t, scale).max() < 1e-12
+    assert rel_err(-k_t[:, None] * xi_new, f_t).max() < 1e-12
     assert np.abs(_dot(xi_new, n)).max() <= 1e-12 * _norm(xi_new).max()  # spring stays in the plane
     # without a dashpot the rescaled spring alone carries the kinetic cap: k_t |xi_new| = mu_k F_n
     undamped = dict(c, D=np.zeros(count), vc=v_t * (1.0 + c_t / (k_t * c["dt"]))[:, None])  # still sliding

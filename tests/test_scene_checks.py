@@ -33,7 +33,7 @@ def _cluster_scene(n=100, radius=2.0e-3, seed=3):
 def _lever_arm_defect(sim, pc):
     """Sum over touching pairs of delta n x F_t, the rate at which the R_i lever arm (instead of the
     distance to the contact point, R_i - delta/2) changes the total angular momentum, with every F_t
-    rebuilt on the host from the stored spring: F_t = -k_t xi - c_t v_t (stick and slip alike), at the
+    rebuilt on the host from the stored spring: F_t = -k_t xi - c_t v_t sticking, -k_t xi sliding, at the
     half-step velocities the force pass saw. Returns (defect, bound sum delta |F_t|, max |torque|,
     max |torque error| of the rebuilt forces, set of the pairs in contact)."""
     st, c, m = sim.state, sim.contacts, sim.model
@@ -58,6 +58,13 @@ def _lever_arm_defect(sim, pc):
     r_eff, m_eff = rad[i] * rad[j] / (rad[i] + rad[j]), mass[i] * mass[j] / (mass[i] + mass[j])
     kt = 8.0 * pc.shear * np.sqrt(r_eff * ov)
     ft = -kt[:, None] * xi - (pc.damping * np.sqrt(kt * m_eff))[:, None] * vt
+    # a sliding contact's spring carries the kinetic cap alone (F_t = -k_t xi, |k_t xi| = mu_k F_n): it is
+    # recognised by that equality (a sticking spring meets it only by coincidence)
+    a = np.sqrt(r_eff * ov)
+    fn = np.maximum(4.0 / 3.0 * pc.youngs * a * ov + pc.damping * np.sqrt(2.0 * pc.youngs * a * m_eff)
+                    * np.sum(vc * n, 1), 0.0)
+    slip = np.abs(kt * np.linalg.norm(xi, axis=1) - pc.friction * fn) <= 1e-9 * pc.friction * fn
+    ft[slip] = -kt[slip, None] * xi[slip]
     tn = np.cross(n, ft)
     t_rebuilt = np.zeros_like(t)
     np.add.at(t_rebuilt, i, rad[i, None] * tn)

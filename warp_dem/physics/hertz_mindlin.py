@@ -16,7 +16,10 @@ Tangential (Mindlin 1949, no-slip): k_t = 8 G* sqrt(R* delta); the spring xi int
     contact's life, is first rotated into the current tangent plane keeping its length (Luding 2008),
     F_t = -k_t xi - c_t v_t with c_t = 2 sqrt(5/6)|beta| sqrt(k_t m*) (restitution form) or gamma m*.
 Coulomb: stick while |F_t| <= mu_s F_n; otherwise slide with |F_t| = mu_k F_n along the trial force,
-    and the spring is rescaled so that -k_t xi - c_t v_t equals the capped force (LAMMPS ``mindlin``).
+    and the spring is rescaled to carry the capped force alone, xi = -F_t/k_t (as LIGGGHTS ``history``).
+    Folding the dashpot into the spring instead (LAMMPS ``mindlin``, xi = -(F_t + c_t v_t)/k_t) stores a
+    spring opposite to the sliding force when c_t v_t > mu F_n; as the contact loads and k_t grows it
+    then flips the friction force (Chung & Ooi test 6 lost ~12 % of its friction impulse that way).
 """
 
 
@@ -94,7 +97,7 @@ def make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "rest
             if f_t_len > mu_s * f_n:
                 if f_t_len > zero:
                     f_t = f_t * (mu_k * f_n / f_t_len)
-                xi_new = -(f_t + c_t * v_t_damp) / k_t
+                xi_new = -f_t / k_t
         return f_n, f_t, xi_new
 
     if damper_velocity:
