@@ -60,7 +60,7 @@ class Model:
     """Static arrays of a simulation (shapes, dtypes and units stated where they are made)."""
 
     def __init__(self, scene: Scene, precision: str = "float32", damping: str = "restitution", device="cpu",
-                 rolling: str = "epsd2", integrator: str = "verlet"):
+                 rolling: str = "epsd2", integrator: str = "verlet", specialize: bool = True):
         if precision not in ("float32", "float64"):
             raise ValueError(f"precision={precision!r}; allowed: 'float32', 'float64'")
         if scene.num_spheres == 0:
@@ -78,9 +78,13 @@ class Model:
         self.pairs, self.wall_pairs = pairs, walls
         friction = any(c.static_friction > 0 for row in pairs + walls for c in row)
         rolls = any(c.rolling_friction > 0 for row in pairs + walls for c in row)
-        self.features = Features(scalar=scalar, friction=friction, walls=npl > 0, damping=damping,
-                                 rolling=rolling if rolls else "", integrator=integrator,
-                                 single_material=nm == 1)
+        if specialize:  # compile only the physics the scene uses
+            self.features = Features(scalar=scalar, friction=friction, walls=npl > 0, damping=damping,
+                                     rolling=rolling if rolls else "", integrator=integrator,
+                                     single_material=nm == 1)
+        else:  # the general kernels, for measuring what the specialisation saves
+            self.features = Features(scalar=scalar, friction=True, walls=True, damping=damping, rolling=rolling,
+                                     integrator=integrator, single_material=False)
         self.device = device
         self.num_particles = scene.num_spheres
         self.num_materials = nm

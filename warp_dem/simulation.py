@@ -33,6 +33,9 @@ class Simulation:
     integrator: "verlet" (velocity Verlet; dashpots see the half-step velocity, as LAMMPS/LIGGGHTS),
         "verlet_predicted" (dashpots see v_(n+1/2) + dt/2 a_n, closer to the full-step velocity) or
         "euler" (symplectic Euler: kick with the old forces, then drift).
+    specialize: compile only the physics the scene uses (no tangential history without friction, no spin
+        integration without torques, no rolling resistance without mu_r, no wall code without walls, no
+        per-pair lookups with one material); False compiles the general kernels (same results).
     rolling: rolling-resistance model when some material has rolling_friction > 0: "epsd2" (elastic-plastic
         spring, holds a sphere at rest) or "cdt" (constant directional torque); see physics/rolling.py.
     damping: "restitution" (Tsuji form, e independent of impact speed) or "viscous" (the seed
@@ -47,7 +50,7 @@ class Simulation:
                  damping: str = "restitution", skin: float | None = None, max_neighbors: int | None = None,
                  max_overlap: float = 0.25, damping_reference_speed: float | None = None,
                  check_every: int = 500, use_graph: bool = True, rolling: str = "epsd2",
-                 energy_tolerance: float = 0.05, integrator: str = "verlet"):
+                 energy_tolerance: float = 0.05, integrator: str = "verlet", specialize: bool = True):
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator={integrator!r}; allowed: {INTEGRATORS}")
         if rolling not in ("cdt", "epsd2"):
@@ -69,7 +72,7 @@ class Simulation:
         wp.init()
         self.device = wp.get_device(device)
         self.scene = scene
-        self.model = Model(scene, precision, damping, self.device, rolling, integrator)
+        self.model = Model(scene, precision, damping, self.device, rolling, integrator, specialize)
         self.state = State(self.model, scene)
         m, f = self.model, self.model.features
         auto_dt, self.rayleigh_time = automatic_dt(m, scene)
