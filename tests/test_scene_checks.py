@@ -270,3 +270,30 @@ def test_moderately_too_large_dt_is_not_silent(rayleigh_time, factor):
         sim = wd.Simulation(_head_on(1e-3), precision="float64", dt=dt)
         sim.step(int(3e-3 / dt))
         assert np.abs(sim.state.velocities.numpy()).max() < 10.0, "the collision created energy"
+
+
+@pytest.mark.parametrize("e, accuracy", [(0.3, 1e-2), (0.3, 1e-3), (0.8, 1e-3), (1.0, 1e-4)])
+def test_accuracy_picks_a_dt_that_meets_it(e, accuracy):
+    """Simulation(accuracy=) picks dt and integrator from the measured error laws; the restitution of a
+    normal impact (at several contact-start phases) then meets the target."""
+    mat = wd.Material(4000.0, 3.8e11, 0.23, e, 0.0)
+    radius, speed = 2.5e-3, 3.9
+    errors, dts = [], []
+    for phase in (0.1, 0.4, 0.7):
+        scene = wd.Scene(gravity=(0.0, 0.0, 0.0))
+        scene.add_spheres([[0.0, 0.0, radius + 1e-9 + phase * 1e-7]], radius, mat, velocities=[[0.0, 0.0, -speed]])
+        scene.add_plane()
+        sim = wd.Simulation(scene, precision="float64", accuracy=accuracy)
+        assert "accuracy" in sim.choice and ("verlet_predicted" in sim.choice) == (e < 1)
+        sim.step(int(2e-5 / sim.dt) + 20)
+        errors.append(abs(sim.state.velocities.numpy()[0, 2] / speed - e))
+        dts.append(sim.dt)
+    assert max(errors) < accuracy, (errors, sim.choice)
+    assert max(errors) > accuracy / 30, "dt is far smaller than the target needs (too costly)"
+
+
+def test_accuracy_excludes_dt():
+    with pytest.raises(ValueError, match="accuracy"):
+        wd.Simulation(_head_on(1e-3), dt=1e-6, accuracy=1e-3)
+    with pytest.raises(ValueError, match="accuracy"):
+        wd.Simulation(_head_on(1e-3), accuracy=2.0)

@@ -19,7 +19,9 @@ from .model import Model
 from .physics.forces import make_force_kernel
 from .scene import Scene
 from .state import State
-from .timestep import automatic_dt, expected_impact_speed, fall_heights
+import dataclasses
+
+from .timestep import accuracy_choice, automatic_dt, expected_impact_speed, fall_heights
 
 
 INTEGRATORS = ("verlet", "euler", "verlet_predicted")
@@ -36,6 +38,9 @@ class Simulation:
     specialize: compile only the physics the scene uses (no tangential history without friction, no spin
         integration without torques, no rolling resistance without mu_r, no wall code without walls, no
         per-pair lookups with one material); False compiles the general kernels (same results).
+    accuracy: instead of dt and integrator, a target error (restitution of damped impacts, energy per
+        impact of elastic ones); the cheapest dt and integrator that meet it are picked from the measured
+        error laws (timestep.accuracy_choice) and stated in ``sim.choice``.
     rolling: rolling-resistance model when some material has rolling_friction > 0: "epsd2" (elastic-plastic
         spring, holds a sphere at rest) or "cdt" (constant directional torque); see physics/rolling.py.
     damping: "restitution" (Tsuji form, e independent of impact speed) or "viscous" (the seed
@@ -50,7 +55,14 @@ class Simulation:
                  damping: str = "restitution", skin: float | None = None, max_neighbors: int | None = None,
                  max_overlap: float = 0.25, damping_reference_speed: float | None = None,
                  check_every: int = 500, use_graph: bool = True, rolling: str = "epsd2",
-                 energy_tolerance: float = 0.05, integrator: str = "verlet", specialize: bool = True):
+                 energy_tolerance: float = 0.05, integrator: str | None = None, specialize: bool = True,
+                 accuracy: float | None = None):
+        if accuracy is not None:
+            if not (isinstance(accuracy, (int, float)) and 0 < accuracy < 1):
+                raise ValueError(f"Simulation: accuracy={accuracy!r} is out of range; allowed: 0 < accuracy < 1")
+            if dt is not None or integrator is not None:
+                raise ValueError("Simulation: accuracy= picks dt and integrator; give either accuracy or dt/integrator")
+        integrator = integrator or "verlet"
         if integrator not in INTEGRATORS:
             raise ValueError(f"integrator={integrator!r}; allowed: {INTEGRATORS}")
         if rolling not in ("cdt", "epsd2"):
@@ -73,10 +85,14 @@ class Simulation:
         self.device = wp.get_device(device)
         self.scene = scene
         self.model = Model(scene, precision, damping, self.device, rolling, integrator, specialize)
+        auto_dt, self.rayleigh_time = automatic_dt(self.model, scene)
+        self.dt = float(dt) if dt is not None else auto_dt
+        self.choice = f"dt={self.dt:.4g} s ({'given' if dt is not None else 'min(0.2 t_R, t_H/20)'}), {integrator}"
+        if accuracy is not None:
+            self.dt, integrator, self.choice = accuracy_choice(self.model, scene, float(accuracy))
+            self.model.features = dataclasses.replace(self.model.features, integrator=integrator)
         self.state = State(self.model, scene)
         m, f = self.model, self.model.features
-        auto_dt, self.rayleigh_time = automatic_dt(m, scene)
-        self.dt = float(dt) if dt is not None else auto_dt
         ratio = m.radius_max / m.radius_min
         self.skin = 0.2 * m.radius_max if skin is None else float(skin)
         if max_neighbors is None:

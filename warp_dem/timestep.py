@@ -45,10 +45,8 @@ def expected_impact_speed(scene: Scene) -> float:
     return float(surface.max() + fall)
 
 
-def automatic_dt(model: Model, scene: Scene) -> tuple[float, float]:
-    """dt = min(0.2 t_R, t_H / 20), with t_R for the smallest sphere of each material and t_H for the
-    stiffest, lightest contact (sphere pair, or sphere on wall) at the fastest expected impact
-    (twice ``expected_impact_speed`` between two spheres). Returns (dt, smallest t_R)."""
+def _times(model: Model, scene: Scene) -> tuple[float, float]:
+    """(smallest Rayleigh time, shortest Hertz time at the fastest expected impact; inf if at rest)."""
     t_r = np.inf
     t_h = np.inf
     v = expected_impact_speed(scene)
@@ -65,4 +63,40 @@ def automatic_dt(model: Model, scene: Scene) -> tuple[float, float]:
                     t_h = min(t_h, hertz_time(m / 2, r / 2, row.youngs, 2 * v))
             for c in model.wall_pairs[k]:
                 t_h = min(t_h, hertz_time(m, r, c.youngs, v))
-    return float(min(RAYLEIGH_FRACTION * t_r, t_h / HERTZ_STEPS)), float(t_r)
+    return float(t_r), float(t_h)
+
+
+#: Measured restitution error of a damped Hertz impact, worst over contact-start phases at e = 0.2
+#: (Chung & Ooi test 3, tests/test_chung_ooi.py, docs/tradeoff.md): |e_out - e| ~ A / N, N = t_c / dt.
+RESTITUTION_ERROR = {"verlet": 0.29, "verlet_predicted": 0.11}
+#: Elastic impact: |e_out - 1| ~ B N^-2.5 for velocity Verlet (physics-reference §7; measured 4.2e-4 at N = 20).
+ELASTIC_ERROR = 0.75
+
+
+def accuracy_choice(model: Model, scene: Scene, accuracy: float) -> tuple[float, str, str]:
+    """The cheapest (dt, integrator) whose restitution error (damped scenes) or elastic energy error per
+    impact (elastic scenes) stays below ``accuracy``, from the measured error laws above; dt is never
+    above 0.2 t_R. Returns (dt, integrator, a sentence saying what was picked and why)."""
+    t_r, t_h = _times(model, scene)
+    damped = any(c.restitution < 1.0 for row in model.pairs + model.wall_pairs for c in row)
+    if damped:
+        integrator = "verlet_predicted"  # the same cost per step as verlet, 2.6x smaller damping error
+        steps = RESTITUTION_ERROR[integrator] / accuracy
+        law = f"restitution error ~ {RESTITUTION_ERROR[integrator]}/N"
+    else:
+        integrator = "verlet"
+        steps = (ELASTIC_ERROR / accuracy) ** 0.4
+        law = f"elastic energy error ~ {ELASTIC_ERROR} N^-2.5"
+    steps = max(steps, 10.0)
+    dt = min(RAYLEIGH_FRACTION * t_r, t_h / steps)
+    note = (f"accuracy={accuracy:g}: {integrator}, dt={dt:.4g} s = t_c/{t_h / dt:.0f} at the fastest expected "
+            f"impact ({law}, N = t_c/dt), {dt / t_r:.3g} t_R")
+    return dt, integrator, note
+
+
+def automatic_dt(model: Model, scene: Scene) -> tuple[float, float]:
+    """dt = min(0.2 t_R, t_H / 20), with t_R for the smallest sphere of each material and t_H for the
+    stiffest, lightest contact (sphere pair, or sphere on wall) at the fastest expected impact
+    (twice ``expected_impact_speed`` between two spheres). Returns (dt, smallest t_R)."""
+    t_r, t_h = _times(model, scene)
+    return float(min(RAYLEIGH_FRACTION * t_r, t_h / HERTZ_STEPS)), t_r

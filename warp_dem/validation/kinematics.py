@@ -136,8 +136,10 @@ def slip_to_roll(precision: str = "float64", quick: bool = False, v0: float = 1.
     t_s = 2 v0 / (7 mu g) with v = w R = 5 v0 / 7, after which it rolls at that speed.
     Measured: t_s = first zero of the slip velocity v_x - R w_y; v and wR there and at the end of the run.
     E = 1 GPa (quick: 0.1 GPa), R = 10 mm: the tangential contact oscillation (period ~1 ms, 3 ms quick)
-    is short against t_s = 97 ms. The tangential dashpot starts the stick a little before the rigid t_s
-    (when the slip speed falls below ~ (7/2) mu g c_t/k_t), so the error shrinks with stiffer contacts.
+    is short against t_s = 97 ms. How sharply the stick begins depends on the Coulomb rescale of the
+    spring: with xi = -(F_t + c_t v_t)/k_t (dashpot folded into the spring, LAMMPS ``mindlin``) the
+    friction force starts to fall while the slip speed is below ~ (7/2) mu g c_t/k_t and t_s comes out
+    2e-4 (E = 1 GPa) to 4e-4 (0.1 GPa) late; with xi = -F_t/k_t (LIGGGHTS ``history``) it is exact to ~4e-7.
     """
     g = G_MFIX
     youngs = 1e8 if quick else 1e9
@@ -223,8 +225,10 @@ def rolling_stop(precision: str = "float64", quick: bool = False, v0: float = 0.
 
     (m + I/R^2) a = -mu_r m g, so a = -(5/7) mu_r g, stop distance s = 7 v0^2/(10 mu_r g) = 0.1784 m,
     stop time 7 v0/(5 mu_r g) = 0.7135 s, for each rolling model. Stop = first zero of v_x; the
-    distance there and at the end of the run (1.2 t_stop) within 1 %; the speed left after stopping
-    is reported (the CDT torque chatters about w = 0; EPSD2 holds).
+    distance there and at the end of the run (1.2 t_stop) within 1 %. The speed left over the last 0.05 s:
+    the CDT torque flips sign every step about w = 0, so |v| chatters at up to one step of deceleration,
+    (5/7) mu_r g dt (measured: half of it); EPSD2 holds the sphere, and its recoil from the loaded spring
+    decays through the tangential dashpot (checked < 0.1 of the CDT bound; full mode reaches ~1e-10 m/s).
     E = 1 GPa (quick: 0.1 GPa).
     """
     g = G_MFIX
@@ -241,14 +245,20 @@ def rolling_stop(precision: str = "float64", quick: bool = False, v0: float = 0.
         t, x, v = h["t"], h["x"][:, 0], h["v"][:, 0]
         t_stop, i = _first_crossing(t, v)
         x_stop = float(np.interp(t_stop, t, x)) if i >= 0 else float("nan")
-        after = slice(i, None) if i >= 0 else slice(0, 0)
-        residual = float(np.abs(v[after]).max()) if i >= 0 else float("nan")
+        tail = t >= t[-1] - 0.05
+        residual = float(np.abs(v[tail]).max())
         rows += [
             result_row(name, "stop distance [m]", x_stop, s_ref, 1e-2),
             result_row(name, "stop time [s]", t_stop, t_ref, 1e-2),
             result_row(name, "distance at 1.2 t_stop [m]", x[-1], s_ref, 1e-2),
-            result_row(name, "max |v| after the stop [m/s]", residual, 0.0, 1e-3, "abs"),
         ]
+        chatter = 5.0 / 7.0 * rolling_friction * g * sim.dt  # one step of the rolling deceleration
+        if model == "cdt":  # the torque flips each step about w = 0: |v| ~ half a step of deceleration
+            rows.append(result_row(name, "max |v| in the last 0.05 s (chatter) <= (5/7) mu_r g dt [m/s]", residual,
+                                   0.0, chatter, "abs"))
+        else:  # the spring holds: the recoil oscillation decays through the tangential dashpot
+            rows.append(result_row(name, "max |v| in the last 0.05 s (at rest) <= 0.1 (5/7) mu_r g dt [m/s]",
+                                   residual, 0.0, 0.1 * chatter, "abs"))
         curves[f"t_{model}"], curves[f"x_{model}"], curves[f"v_{model}"] = t, x, v
         curves[f"wR_{model}"] = h["w"][:, 1] * RADIUS
     return rows, curves
@@ -259,17 +269,19 @@ def rolling_incline(precision: str = "float64", quick: bool = False, rolling_fri
     """EPSD2 rolling resistance on an incline (gravity tilted, g = 9.81), theta = 0.9 and 1.1 atan(mu_r) (§4.2).
 
     From rest: at 0.9 the sphere must stay at rest. The rolling spring (k_r = k_t R^2) and the tangential
-    spring (k_t) must first load to hold it, so the centre creeps by the elastic settling
-    x_s = m g sin(theta) (1/k_t + R^2/k_r) = 2 m g sin(theta)/k_t (a few micrometres) and stops there:
-    x(0.5 s) is checked against x_s within 5 %, and v(0.5 s) against 0. At 1.1 the spring saturates at
+    spring (k_t) must first load to hold it: statically the centre moves by the elastic settling
+    x_s = m g sin(theta) (1/k_t + R^2/k_r) = 2 m g sin(theta)/k_t (0.1 um here). Released suddenly, the
+    undamped rolling spring overshoots towards twice its static torque, which is above the cap
+    mu_r R F_n once tan(theta)/mu_r > ~0.6, so it slips plastically during the first oscillations and the
+    sphere creeps a few x_s before it holds (measured: 4.5 x_s at 0.9; 1.0 x_s at 0.5). Checked:
+    |x(0.5 s) - x_s| <= 10 x_s, no creep over the second half of the run (1e-9 m), v(0.5 s) = 0, and the
+    final rolling-spring torque equals the gravity torque m g sin(theta) R (1e-3). At 1.1 the spring saturates at
     mu_r R F_n and the sphere rolls with a = (5/7) g (sin theta - mu_r cos theta): the slope of v_x(t)
     over the second half of the run within 1 %.
     With v0 = 0.5 m/s down the slope (rolling, w0 = v0/R): x(0.5 s) = v0 t + a t^2/2 = 0.2412 and
     0.2588 m (the sheet's values) within 1 %, and the acceleration from the same run within 1 %.
     Quick mode: E = 0.1 GPa (full: 1 GPa).
     """
-    import warp_dem as wd  # noqa: F401  (imported for the error message if missing)
-
     g = G_MFIX
     youngs = 1e8 if quick else 1e9
     m = sphere_mass()
@@ -291,12 +303,19 @@ def rolling_incline(precision: str = "float64", quick: bool = False, rolling_fri
         if factor < 1.0:
             k_t = wall_tangential_stiffness(youngs, POISSON, RADIUS, d0)
             x_settle = 2.0 * m * g * math.sin(th) / k_t
+            hold = sim.contacts.wall_rolling.numpy()[0].astype(np.float64)
+            x_end = float(np.interp(duration, t, x))
             rows += [
-                result_row(name, f"from rest: x({duration:g} s), elastic settling 2 m g sin/k_t [m]",
-                           np.interp(duration, t, x), x_settle, 5e-2),
+                result_row(name, f"from rest: x({duration:g} s) [m] vs x_s = 2 m g sin/k_t, abs tol 10 x_s",
+                           x_end, x_settle, 10.0 * x_settle, "abs"),
+                result_row(name, f"from rest: creep x({duration:g} s) - x({duration / 2:g} s) [m]",
+                           x_end - float(np.interp(0.5 * duration, t, x)), 0.0, 1e-9, "abs"),
                 result_row(name, f"from rest: v({duration:g} s) [m/s]", np.interp(duration, t, v), 0.0, 1e-6,
                            "abs"),
+                result_row(name, "from rest: rolling spring torque / (m g sin R)", -hold[1] / (m * g * math.sin(th)
+                                                                                          * RADIUS), 1.0, 1e-3),
             ]
+            curves[f"settle_ratio_{factor:g}"] = np.array([x_end / x_settle])
         else:
             a_fit = np.polyfit(t[late], v[late], 1)[0]
             rows.append(result_row(name, "from rest: a (second half) [m/s^2]", a_fit, a_ref, 1e-2))
@@ -306,6 +325,7 @@ def rolling_incline(precision: str = "float64", quick: bool = False, rolling_fri
                                   rolling="epsd2", precision=precision)
         h = _record(sim, _steps(sim, duration))
         t, x, v = h["t"], h["x"][:, 0] - h["x"][0, 0], h["v"][:, 0]
+        late = t >= 0.5 * duration
         a_fit = np.polyfit(t[late], v[late], 1)[0]
         rows += [
             result_row(name, f"v0 = {v0:g}: x({duration:g} s) vs sheet [m]", np.interp(duration, t, x),

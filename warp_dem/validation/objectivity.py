@@ -1,0 +1,377 @@
+"""Frame objectivity and energy consistency of the tangential spring (physics-reference §1.7, §3.5).
+
+The pair law ``warp_dem.physics.hertz_mindlin.make_pair_law`` is called directly, step after step, from
+a one-thread test kernel (``_sequence``) that carries the spring xi from one call to the next, so a
+whole contact history is prescribed on the host: the unit normal n_k, the overlap delta_k and the
+contact-point velocity v_c,k of every step. Cases return ``(rows, curves)`` (``kinematics.result_row``).
+
+The contact: two identical spheres, R = 10 mm, rho = 2500 kg/m^3, E = 70 GPa, nu = 0.25 (E* = E/(2(1 - nu^2)),
+G* = E/(4(2 - nu)(1 + nu)), R* = R/2, m* = m/2), overlap delta0 = 1e-5 m, mu = 0.5; dt = 1e-7 s, except
+for the rigid rotations, whose dt is the step angle over the rotation rate (10 rad/s).
+"""
+
+import functools
+import math
+
+import numpy as np
+import warp as wp
+
+from warp_dem.physics.hertz_mindlin import make_pair_law
+from warp_dem.restitution import beta_no_tension
+
+from .kinematics import result_row
+
+RADIUS = 0.01
+DENSITY = 2500.0
+YOUNGS = 70e9
+POISSON = 0.25
+FRICTION = 0.5
+OVERLAP = 1e-5
+DT = 1e-7
+
+
+def _contact(restitution: float) -> dict:
+    mass = 4.0 / 3.0 * math.pi * RADIUS**3 * DENSITY
+    return {
+        "r_eff": RADIUS / 2.0,
+        "m_eff": mass / 2.0,
+        "youngs": YOUNGS / (2.0 * (1.0 - POISSON**2)),
+        "shear": 1.0 / (2.0 * 2.0 * (2.0 - POISSON) * (1.0 + POISSON) / YOUNGS),
+        # the package's dimensionless damping constant for the restitution form (materials.pair_constants)
+        "damping": 2.0 * math.sqrt(5.0 / 6.0) * abs(beta_no_tension(restitution)),
+    }
+
+
+@functools.cache
+def _sequence_kernel(scalar):
+    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
+    law = make_pair_law(scalar, True, "restitution")
+
+    @wp.kernel(module="unique")
+    def sequence(
+        normal: wp.array(dtype=vec3),  # (K,) unit, from i to j
+        overlap: wp.array(dtype=scalar),  # (K,) m
+        v_contact: wp.array(dtype=vec3),  # (K,) m/s, contact point of i relative to j
+        xi_start: wp.array(dtype=vec3),  # (1,) m
+        r_eff: scalar,
+        m_eff: scalar,
+        youngs: scalar,
+        shear: scalar,
+        damping: scalar,
+        mu_s: scalar,
+        mu_k: scalar,
+        dt: scalar,
+        f_n: wp.array(dtype=scalar),  # (K,) N
+        f_t: wp.array(dtype=vec3),  # (K,) N, on i
+        xi: wp.array(dtype=vec3),  # (K,) m, the spring after each step
+    ):
+        h = xi_start[0]
+        for k in range(normal.shape[0]):
+            fn, ft, h_new = law(normal[k], overlap[k], v_contact[k], h, r_eff, m_eff, youngs, shear, damping,
+                                mu_s, mu_k, scalar(1.0), dt)
+            h = h_new
+            f_n[k] = fn
+            f_t[k] = ft
+            xi[k] = h
+
+    return sequence
+
+
+def run_sequence(normal, overlap, v_contact, xi_start=(0.0, 0.0, 0.0), restitution: float = 0.5,
+                 friction: float = FRICTION, dt: float = DT, precision: str = "float64") -> dict:
+    """Call the pair law once per row of ``normal`` (K, 3), ``overlap`` (K,), ``v_contact`` (K, 3),
+    carrying the spring. Returns float64 arrays f_n (K,), f_t (K, 3), xi (K, 3)."""
+    scalar = wp.float64 if precision == "float64" else wp.float32
+    vec3 = wp.vec3d if precision == "float64" else wp.vec3
+    npt = np.float64 if precision == "float64" else np.float32
+    wp.init()
+    normal = np.asarray(normal, dtype=np.float64)
+    k = len(normal)
+    c = _contact(restitution)
+    out_fn = wp.zeros(k, dtype=scalar, device="cpu")
+    out_ft = wp.zeros(k, dtype=vec3, device="cpu")
+    out_xi = wp.zeros(k, dtype=vec3, device="cpu")
+    wp.launch(_sequence_kernel(scalar), dim=1, device="cpu", inputs=[
+        wp.array(normal.astype(npt), dtype=vec3, device="cpu"),
+        wp.array(np.asarray(overlap, dtype=npt), dtype=scalar, device="cpu"),
+        wp.array(np.asarray(v_contact, dtype=npt), dtype=vec3, device="cpu"),
+        wp.array(np.asarray(xi_start, dtype=npt).reshape(1, 3), dtype=vec3, device="cpu"),
+        scalar(c["r_eff"]), scalar(c["m_eff"]), scalar(c["youngs"]), scalar(c["shear"]), scalar(c["damping"]),
+        scalar(friction), scalar(friction), scalar(dt), out_fn, out_ft, out_xi])
+    return {"f_n": out_fn.numpy().astype(np.float64), "f_t": out_ft.numpy().astype(np.float64),
+            "xi": out_xi.numpy().astype(np.float64)}
+
+
+def rotation_matrix(axis, angle: float) -> np.ndarray:
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k)
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angles between rows of a and b [rad], robust near 0."""
+    cross = np.linalg.norm(np.cross(a, b), axis=1)
+    return np.arctan2(cross, np.einsum("ij,ij->i", a, b))
+
+
+# --- rigid rotation of a loaded sticking contact ----------------------------------------------------
+
+LOAD_STEPS = 200
+#: rotation axes relative to the loaded contact (n0 = z, spring xi0 along x)
+AXES = {
+    "tilt (axis n x xi)": (0.0, 1.0, 0.0),
+    "tilt (axis along xi)": (1.0, 0.0, 0.0),
+    "twist (axis n)": (0.0, 0.0, 1.0),
+}
+
+
+def _rigid_rotation(axis, total_deg: float, steps: int, load_steps: int, kinematics: str, precision: str,
+                    rate: float = 10.0):
+    """Load a sticking contact (n0 = z) with ``load_steps`` steps of tangential velocity along x, rest
+    one step (v_c = 0: F_t = -k_t xi), then rotate the pair rigidly about ``axis`` through ``total_deg``
+    in ``steps`` equal steps at ``rate`` rad/s (dt = step angle / rate). ``kinematics``: "co-moving"
+    (v_c = 0: the two bodies' velocities at their common contact point, lever arms R - delta/2) or
+    "kernel" (v_c as forces.py computes it for a rigid rotation w of both spheres,
+    (v_i - v_j) + (R_i w + R_j w) x n = delta w x n)."""
+    n0 = np.array([0.0, 0.0, 1.0])
+    c = _contact(0.5)
+    f_cap = FRICTION * 4.0 / 3.0 * c["youngs"] * math.sqrt(c["r_eff"]) * OVERLAP**1.5
+    k_t = 8.0 * c["shear"] * math.sqrt(c["r_eff"] * OVERLAP)
+    dtheta = math.radians(total_deg) / steps
+    dt = dtheta / rate
+    # the spring reaches 40 % of the Coulomb cap (the dashpot adds < 0.1 % while loading)
+    u = 0.4 * f_cap / (k_t * load_steps * dt)
+    omega = rate * np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
+    rots = [rotation_matrix(axis, dtheta * (k + 1)) for k in range(steps)]
+    normal = [n0] * (load_steps + 1) + [r @ n0 for r in rots]
+    v_c = [np.array([u, 0.0, 0.0])] * load_steps + [np.zeros(3)]
+    for r in rots:
+        n = r @ n0
+        v_c.append(OVERLAP * np.cross(omega, n) if kinematics == "kernel" else np.zeros(3))
+    out = run_sequence(normal, np.full(len(normal), OVERLAP), v_c, dt=dt, precision=precision)
+    ft0 = out["f_t"][load_steps]
+    ft = out["f_t"][load_steps + 1:]
+    rotated = np.array([r @ ft0 for r in rots])
+    mag = np.linalg.norm(ft, axis=1) / np.linalg.norm(ft0) - 1.0
+    normals = np.array(normal[load_steps + 1:])
+    return {"angle_deg": np.degrees(dtheta) * np.arange(1, steps + 1), "magnitude_error": mag,
+            "direction_error": _angle(ft, rotated),
+            "normal_error": np.abs(np.einsum("ij,ij->i", ft, normals)) / np.linalg.norm(ft0),
+            "f_t0": np.linalg.norm(ft0), "cap_fraction": np.linalg.norm(ft0) / f_cap,
+            "slip_angle_deg": _first_slip(np.linalg.norm(ft, axis=1) / f_cap, np.degrees(dtheta))}
+
+
+def _first_slip(cap_fraction: np.ndarray, step_deg: float) -> float:
+    """Rotation angle [deg] at which |F_t| first reaches the Coulomb cap (nan if never)."""
+    hit = np.flatnonzero(cap_fraction >= 1.0 - 1e-9)
+    return float((hit[0] + 1) * step_deg) if hit.size else float("nan")
+
+
+def rigid_rotation(precision: str = "float64", quick: bool = False, total_deg: float = 90.0):
+    """A loaded sticking contact (200 steps of tangential velocity, then |F_t| = 40 % of mu F_n with
+    v_c = 0) rotated rigidly at 10 rad/s in steps of 0.1 degree (quick: 1 degree) through 90 degrees about
+    three axes, with the contact points co-moving (v_c = 0, the exact rigid-body value at the common
+    contact point). The spring is rotated only by
+    the pair law's update (projection on the new tangent plane, length kept).
+    Rows: max | |F_t|/|F_t0| - 1 | <= 1e-6 for each axis; for the two tilts also the angle between F_t
+    and the rigidly rotated F_t0 <= 1e-6 rad. For the twist about n the projection leaves F_t fixed in
+    the lab frame: its direction error equals the twist angle (see ``rigid_rotation_kernel``)."""
+    steps = 90 if quick else 900
+    rows, curves = [], {}
+    name = "objectivity.rigid_rotation"
+    for label, axis in AXES.items():
+        r = _rigid_rotation(axis, total_deg, steps, LOAD_STEPS, "co-moving", precision)
+        rows.append(result_row(name, f"{label}: loaded spring |F_t0|/(mu F_n) (sticking)", r["cap_fraction"], 0.4,
+                               1e-9))
+        rows.append(result_row(name, f"{label}: max ||F_t|/|F_t0| - 1|", np.abs(r["magnitude_error"]).max(),
+                               0.0, 1e-6, "abs"))
+        if not label.startswith("twist"):
+            rows.append(result_row(name, f"{label}: max angle(F_t, R F_t0) [rad]", r["direction_error"].max(),
+                                   0.0, 1e-6, "abs"))
+            rows.append(result_row(name, f"{label}: max |F_t . n|/|F_t0|", r["normal_error"].max(), 0.0, 1e-9,
+                                   "abs"))
+        key = label.split()[0] + ("_xi" if "along xi" in label else "")
+        curves[f"angle_deg_{key}"] = r["angle_deg"]
+        curves[f"magnitude_error_{key}"] = r["magnitude_error"]
+        curves[f"direction_error_{key}"] = r["direction_error"]
+    return rows, curves
+
+
+def rigid_rotation_kernel(precision: str = "float64", quick: bool = False, total_deg: float = 90.0):
+    """Known deviations (rows expected to FAIL): the same rigid rotations with the contact velocity the
+    package's force kernel computes for two spheres rotating rigidly with w: v_c = (v_i - v_j) +
+    (R_i w + R_j w) x n = (R_i + R_j - d) w x n = delta w x n, because the lever arms are the full radii
+    (Chung & Ooi / LIGGGHTS convention) and the two surface points are delta apart. The spring then
+    grows by delta dtheta per step, ~11 % of the loaded spring per degree (xi0 = 0.155 delta), and reaches
+    the Coulomb cap (xi = 0.39 delta) after 13.4 degrees (20.5 for the axis along xi, where the growth is
+    perpendicular to xi); then the contact slides (``curves["slip_angle_deg_*"]``).
+    Also the twist about n: v_c = 0 and the spring keeps its lab-frame direction, so F_t ends 90 degrees
+    off the rotated F_t0 (YADE's ScGeom::rotate adds a twist term; the LIGGGHTS/LAMMPS updates of
+    physics-reference §3.5 project only, as here).
+    """
+    steps = 90 if quick else 900
+    rows, curves = [], {}
+    name = "objectivity.rigid_rotation_kernel"
+    for label, axis in AXES.items():
+        r = _rigid_rotation(axis, total_deg, steps, LOAD_STEPS, "kernel", precision)
+        if label.startswith("twist"):
+            rows.append(result_row(name, f"{label}: max angle(F_t, R F_t0) [rad]", r["direction_error"].max(),
+                                   0.0, 1e-6, "abs"))
+        else:
+            rows.append(result_row(name, f"{label}, kernel v_c = delta w x n: max ||F_t|/|F_t0| - 1|",
+                                   np.abs(r["magnitude_error"]).max(), 0.0, 1e-6, "abs"))
+        key = label.split()[0] + ("_xi" if "along xi" in label else "")
+        curves[f"angle_deg_{key}"] = r["angle_deg"]
+        curves[f"magnitude_error_{key}"] = r["magnitude_error"]
+        curves[f"direction_error_{key}"] = r["direction_error"]
+        curves[f"slip_angle_deg_{key}"] = np.array([r["slip_angle_deg"]])
+    return rows, curves
+
+
+# --- load-unload at constant tangential displacement ---------------------------------------------
+
+def _cycle(load_fraction: float, low: float, high: float, cycles: int, per_cycle: int, load_steps: int,
+           precision: str):
+    """Load the spring to ``load_fraction`` of mu F_n at delta0 (v_t along x, then one step at rest),
+    then cycle delta0 -> high delta0 -> low delta0 -> delta0 (cosine legs) ``cycles`` times with v_t = 0.
+    The contact velocity carries the normal rate, v_c = (d delta/dt) n, and the dashpots are off
+    (e = 1) so the Coulomb cap is mu k_n delta^(3/2) exactly."""
+    n0 = np.array([0.0, 0.0, 1.0])
+    c = _contact(1.0)
+    f_cap = FRICTION * 4.0 / 3.0 * c["youngs"] * math.sqrt(c["r_eff"]) * OVERLAP**1.5
+    k_t0 = 8.0 * c["shear"] * math.sqrt(c["r_eff"] * OVERLAP)
+    u = load_fraction * f_cap / (k_t0 * load_steps * DT)
+    s = np.arange(1, cycles * per_cycle + 1) / per_cycle  # cycle phase
+    # delta0 -> high -> delta0 -> low -> delta0 over one cycle: sine of the phase, asymmetric amplitudes
+    sn = np.sin(2.0 * np.pi * s)
+    delta = OVERLAP * (1.0 + np.where(sn > 0.0, (high - 1.0) * sn, (1.0 - low) * sn))
+    rate = np.gradient(np.concatenate([[OVERLAP], delta]), DT)[1:]
+    overlap = np.concatenate([np.full(load_steps + 1, OVERLAP), delta])
+    v_c = np.concatenate([np.tile([u, 0.0, 0.0], (load_steps, 1)), np.zeros((1, 3)), rate[:, None] * n0])
+    out = run_sequence(np.tile(n0, (len(overlap), 1)), overlap, v_c, restitution=1.0, precision=precision)
+    k_t = 8.0 * c["shear"] * np.sqrt(c["r_eff"] * overlap)
+    xi = out["xi"][load_steps:]  # from the rest step on
+    kt = k_t[load_steps:]
+    spring_force = kt[:, None] * xi  # force the bodies apply to the spring, +k_t xi (F_t on i is its negative)
+    # work done on the spring along its own displacement, trapezoidal: sum F_s . d xi (<= 0: never created)
+    work = float(np.sum(0.5 * (spring_force[1:] + spring_force[:-1]) * np.diff(xi, axis=0)))
+    energy = 0.5 * kt * np.sum(xi * xi, axis=1)  # stored tangential energy F_t^2/(2 k_t)
+    ends = np.arange(1, cycles + 1) * per_cycle  # indices (into xi) of the cycle ends, delta = delta0
+    return {"xi": xi, "energy": energy, "work": work, "ends": ends, "delta": overlap[load_steps:],
+            "f_t": np.linalg.norm(out["f_t"][load_steps:], axis=1), "f_cap": FRICTION * out["f_n"][load_steps:],
+            "youngs": c["youngs"], "shear": c["shear"]}
+
+
+def load_unload(precision: str = "float64", quick: bool = False, cycles: int = 5):
+    """Cycle the overlap of a loaded contact at constant tangential displacement (v_t = 0), e = 1.
+
+    elastic: |F_t| = 30 % of mu F_n at delta0, delta in [0.5, 1.5] delta0: the cap is never reached
+    (|F_t|/(mu F_n) ~ 1/delta peaks at 0.6), so the spring must return exactly to its start after every
+    cycle and the work integral sum F_s . d xi (F_s = k_t xi, the force on the spring) is zero.
+    slip: |F_t| = 80 % of mu F_n at delta0, delta in [0.4, 1.5] delta0: on the first unloading the cap
+    mu F_n ~ delta^(3/2) falls below k_t |xi| ~ delta^(1/2) and the spring is cut to
+    xi = mu F_n/k_t = mu E* delta/(6 G*) at delta_min; later cycles repeat without further slip.
+    Rows: the work integral <= 0 (its positive part against 0), the energy created over the cycles,
+    W_t(end) - W_t(start) (no work is done by the bodies since v_t = 0), positive part against 0, the
+    final spring against its start (elastic) or the prediction (slip), and cycle-to-cycle repeatability.
+    5 cycles of 400 steps (quick: 2 of 100)."""
+    per_cycle = 100 if quick else 400
+    cycles = 2 if quick else cycles
+    rows, curves = [], {}
+    for label, fraction, low, high in (("elastic", 0.3, 0.5, 1.5), ("slip", 0.8, 0.4, 1.5)):
+        r = _cycle(fraction, low, high, cycles, per_cycle, 10, precision)
+        name = f"objectivity.load_unload[{label}]"
+        xi0, xi, w0 = r["xi"][0], r["xi"], r["energy"][0]
+        created = r["energy"][r["ends"][-1]] - w0
+        rows.append(result_row(name, "work integral sum F_s.dxi / W_t0, positive part", max(r["work"], 0.0) / w0,
+                               0.0, 1e-12, "abs"))
+        rows.append(result_row(name, "energy created W_t(end) - W_t(0), / W_t0, positive part",
+                               max(created, 0.0) / w0, 0.0, 1e-12, "abs"))
+        if label == "elastic":
+            rows.append(result_row(name, "spring back at start |xi_end - xi_0|/|xi_0|",
+                                   np.linalg.norm(xi[r["ends"][-1]] - xi0) / np.linalg.norm(xi0), 0.0, 1e-12, "abs"))
+            rows.append(result_row(name, "max |F_t|/(mu F_n) over the cycles", float(np.max(r["f_t"] / r["f_cap"])),
+                                   fraction / low, 1e-6))
+        else:
+            predicted = FRICTION * r["youngs"] * low * OVERLAP / (6.0 * r["shear"])
+            rows.append(result_row(name, "spring after the cycles vs mu E* delta_min/(6 G*) [m]",
+                                   np.linalg.norm(xi[r["ends"][-1]]), predicted, 1e-6))
+            rows.append(result_row(name, "dissipated fraction 1 - W_t(end)/W_t0",
+                                   -created / w0, 1.0 - (predicted / np.linalg.norm(xi0)) ** 2, 1e-6))
+            if cycles > 1:
+                rows.append(result_row(name, "cycles repeat: |xi(end) - xi(end of cycle 1)|/|xi_0|",
+                                       np.linalg.norm(xi[r["ends"][-1]] - xi[r["ends"][0]]) / np.linalg.norm(xi0),
+                                       0.0, 1e-12, "abs"))
+        curves[f"delta_{label}"] = r["delta"]
+        curves[f"xi_{label}"] = np.linalg.norm(xi, axis=1)
+        curves[f"f_t_{label}"] = r["f_t"]
+        curves[f"f_cap_{label}"] = r["f_cap"]
+        curves[f"energy_{label}"] = r["energy"]
+    return rows, curves
+
+
+# --- a closed loop in (delta, xi): tangential load at low overlap, unload at high overlap ------------
+
+def tangential_loop(precision: str = "float64", quick: bool = False, low: float = 0.5, high: float = 1.5,
+                    fraction: float = 0.5, loops: int = 2):
+    """Known deviation (a row expected to FAIL): the spring force -k_t(delta) xi follows the current
+    stiffness k_t ~ sqrt(delta) at fixed xi, so a closed loop that displaces tangentially by s at
+    delta_lo, raises the overlap to delta_hi at fixed xi, returns tangentially at delta_hi and lowers the
+    overlap again gives back more work than it took: energy created per loop = (k_hi - k_lo) s^2/2,
+    i.e. (sqrt(high/low) - 1) = 73 % of the work put in, with no slip (|F_t| <= 0.5 mu F_n) and e = 1.
+    (An incremental force F_t -= k_t dxi, with F_t scaled by k_t/k_t,old only while unloading, cannot
+    create energy this way; physics-reference §3.5.) Rows: the energy created per loop against the
+    model's own prediction (passes), and its positive part against 0 (fails).
+    The work done on the contact by the bodies is sum -F_t . dxi (trapezoidal; exact for a linear spring)."""
+    legs = 50 if quick else 200
+    n0 = np.array([0.0, 0.0, 1.0])
+    c = _contact(1.0)
+    d_lo, d_hi = low * OVERLAP, high * OVERLAP
+    k_lo, k_hi = (8.0 * c["shear"] * math.sqrt(c["r_eff"] * d) for d in (d_lo, d_hi))
+    cap_lo = FRICTION * 4.0 / 3.0 * c["youngs"] * math.sqrt(c["r_eff"]) * d_lo**1.5
+    s = fraction * cap_lo / k_lo
+    u = s / (legs * DT)
+    ramp = np.sin(0.5 * np.pi * np.arange(1, legs + 1) / legs) ** 2  # smooth overlap legs
+    overlap, v_c = [], []
+    for _ in range(loops):
+        overlap += [d_lo] * legs
+        v_c += [[u, 0.0, 0.0]] * legs
+        up = d_lo + (d_hi - d_lo) * ramp
+        overlap += list(up)
+        v_c += list(np.gradient(np.concatenate([[d_lo], up]), DT)[1:, None] * n0)
+        overlap += [d_hi] * legs
+        v_c += [[-u, 0.0, 0.0]] * legs
+        down = d_hi + (d_lo - d_hi) * ramp
+        overlap += list(down)
+        v_c += list(np.gradient(np.concatenate([[d_hi], down]), DT)[1:, None] * n0)
+    v_c = np.array(v_c)
+    out = run_sequence(np.tile(n0, (len(overlap), 1)), np.array(overlap), v_c, restitution=1.0,
+                       precision=precision)
+    ft = np.concatenate([np.zeros((1, 3)), out["f_t"]])
+    xi = np.concatenate([np.zeros((1, 3)), out["xi"]])
+    w_in = -np.sum(0.5 * (ft[1:] + ft[:-1]) * np.diff(xi, axis=0), axis=1)  # work on the contact, per step
+    per_loop = 4 * legs
+    created = -np.array([w_in[k * per_loop:(k + 1) * per_loop].sum() for k in range(loops)])
+    put_in = 0.5 * k_lo * s**2
+    predicted = 0.5 * (k_hi - k_lo) * s**2
+    name = "objectivity.tangential_loop"
+    rows = [
+        result_row(name, "energy created per loop / work put in, vs the model's (k_hi - k_lo)/k_lo",
+                   created.mean() / put_in, predicted / put_in, 1e-6),
+        result_row(name, "energy created per loop / work put in, positive part (no creation)",
+                   max(created.max(), 0.0) / put_in, 0.0, 1e-9, "abs"),
+    ]
+    curves = {"delta": np.array(overlap), "xi": xi[1:, 0], "f_t": out["f_t"][:, 0],
+              "cap_fraction": np.linalg.norm(out["f_t"], axis=1) / (FRICTION * out["f_n"]),
+              "work_in_cumulative": np.cumsum(w_in)}
+    return rows, curves
+
+
+CASES = {
+    "objectivity.rigid_rotation": rigid_rotation,
+    "objectivity.load_unload": load_unload,
+}
+#: cases whose rows document known deviations of the package (expected to fail)
+KNOWN_ISSUES = {"objectivity.rigid_rotation_kernel": rigid_rotation_kernel,
+                "objectivity.tangential_loop": tangential_loop}
