@@ -30,53 +30,21 @@ def _cluster_scene(n=100, radius=2.0e-3, seed=3):
     return scene
 
 
-def _lever_arm_defect(sim, pc):
-    """Sum over touching pairs of delta n x F_t, the rate at which the R_i lever arm (instead of the
-    distance to the contact point, R_i - delta/2) changes the total angular momentum, with every F_t
-    rebuilt on the host from the stored spring: F_t = -k_t xi - c_t v_t sticking, -k_t xi sliding, at the
-    half-step velocities the force pass saw. Returns (defect, bound sum delta |F_t|, max |torque|,
-    max |torque error| of the rebuilt forces, set of the pairs in contact)."""
-    st, c, m = sim.state, sim.contacts, sim.model
-    mass, rad = m.mass_np, m.radius_np
-    inertia = 0.4 * mass * rad**2
-    x, f, t = st.positions.numpy(), st.forces.numpy(), st.torques.numpy()
-    v = st.velocities.numpy() - 0.5 * sim.dt * f / mass[:, None]
-    w = st.angular_velocities.numpy() - 0.5 * sim.dt * t / inertia[:, None]
+def _touching_pairs(sim):
+    st, c, rad = sim.state, sim.contacts, sim.model.radius_np
+    x = st.positions.numpy()
     k = c.capacity
     count = c.neighbor_count.numpy()
     slot = np.concatenate([i * k + np.arange(ni) for i, ni in enumerate(count)]).astype(int)
     i, j = slot // k, c.neighbor_partner.numpy()[slot]
-    xi = c.contact_history.numpy()[slot]
-    d = x[j] - x[i]
-    dist = np.linalg.norm(d, axis=1)
-    ov = rad[i] + rad[j] - dist
-    s = ov > 0
-    i, j, xi, d, dist, ov = i[s], j[s], xi[s], d[s], dist[s], ov[s]
-    n = d / dist[:, None]
-    vc = v[i] - v[j] + np.cross(rad[i, None] * w[i] + rad[j, None] * w[j], n)
-    vt = vc - np.sum(vc * n, 1)[:, None] * n
-    r_eff, m_eff = rad[i] * rad[j] / (rad[i] + rad[j]), mass[i] * mass[j] / (mass[i] + mass[j])
-    kt = 8.0 * pc.shear * np.sqrt(r_eff * ov)
-    ft = -kt[:, None] * xi - (pc.damping * np.sqrt(kt * m_eff))[:, None] * vt
-    # a sliding contact's spring carries the kinetic cap alone (F_t = -k_t xi, |k_t xi| = mu_k F_n): it is
-    # recognised by that equality (a sticking spring meets it only by coincidence)
-    a = np.sqrt(r_eff * ov)
-    fn = np.maximum(4.0 / 3.0 * pc.youngs * a * ov + pc.damping * np.sqrt(2.0 * pc.youngs * a * m_eff)
-                    * np.sum(vc * n, 1), 0.0)
-    slip = np.abs(kt * np.linalg.norm(xi, axis=1) - pc.friction * fn) <= 1e-9 * pc.friction * fn
-    ft[slip] = -kt[slip, None] * xi[slip]
-    tn = np.cross(n, ft)
-    t_rebuilt = np.zeros_like(t)
-    np.add.at(t_rebuilt, i, rad[i, None] * tn)
-    np.add.at(t_rebuilt, j, rad[j, None] * tn)
-    t_err = np.abs(t_rebuilt - t).max()
-    pairs = set(zip(i.tolist(), j.tolist()))
-    return (ov[:, None] * tn).sum(0), float(np.sum(ov * np.linalg.norm(ft, axis=1))), np.abs(t).max(), t_err, pairs
+    s = np.linalg.norm(x[j] - x[i], axis=1) < rad[i] + rad[j]
+    return set(zip(i[s].tolist(), j[s].tolist()))
 
 
-def test_cluster_conserves_momentum_and_angular_momentum_up_to_the_lever_arm_defect():
+def test_cluster_conserves_momentum_and_angular_momentum():
+    """Pair forces are equal and opposite, and the contact torques act at the contact point (lever arms
+    R - delta/2), so linear and angular momentum are both conserved to round-off."""
     sim = wd.Simulation(_cluster_scene(), precision="float64")
-    pc = pair_constants(SOFT, SOFT)
     mass, rad = sim.model.mass_np, sim.model.radius_np
     inertia = 0.4 * mass * rad**2
 
@@ -87,40 +55,20 @@ def test_cluster_conserves_momentum_and_angular_momentum_up_to_the_lever_arm_def
         return p.sum(0), np.abs(mass * np.linalg.norm(v, axis=1)).sum(), ell.sum(0), np.linalg.norm(ell, axis=1).sum()
 
     p0, p_scale, l0, l_scale = momenta()
-    defect0, _, _, _, touching = _lever_arm_defect(sim, pc)
-    integral = np.zeros(3)  # trapezoid of the defect rate over the steps, as velocity Verlet applies it
-    bound = 0.0
-    collisions, worst_torque_err, torque_scale = len(touching), 0.0, 0.0
-    for _ in range(3000):
-        sim.step(1)
-        defect, b, t_max, t_err, now = _lever_arm_defect(sim, pc)
-        integral += 0.5 * sim.dt * (defect0 + defect)
-        bound += sim.dt * b
-        defect0 = defect
-        collisions += len(now - touching)  # contacts that began at this step
+    touching = _touching_pairs(sim)
+    collisions, spin_change = len(touching), 0.0
+    w0 = sim.state.angular_velocities.numpy().copy()  # numpy() of a CPU array is a view
+    for _ in range(30):
+        sim.step(100)
+        now = _touching_pairs(sim)
+        collisions += len(now - touching)  # contacts that began in these steps (a lower bound)
         touching = now
-        worst_torque_err = max(worst_torque_err, t_err)
-        torque_scale = max(torque_scale, t_max)
     p1, _, l1, _ = momenta()
-    assert collisions > 400  # many collisions (about 5 per sphere)
-    assert worst_torque_err < 1e-12 * torque_scale  # the host rebuild of F_t reproduces the kernel's torques
-
-    # linear momentum: pair forces are equal and opposite, so it is conserved to round-off
+    spin_change = np.abs(sim.state.angular_velocities.numpy() - w0).max()
+    assert collisions > 200  # many collisions (counted every 100 steps: a lower bound)
+    assert spin_change > 1.0  # friction really exchanged spin [rad/s]
     assert np.abs(p1 - p0).max() < 1e-12 * p_scale
-
-    # angular momentum: sum x_i x F_i + sum T_i = sum over contacts of delta n x F_t, not zero, because
-    # the torques use the lever arm R_i rather than the distance to the contact point. The change of
-    # L equals the time integral of that defect to round-off (measured 1.9e-19 against |dL| = 2.2e-9) ...
-    dl = l1 - l0
-    print(f"collisions {collisions}; |dP|/sum m|v| = {np.abs(p1 - p0).max() / p_scale:.2e}; |dL| = {np.linalg.norm(dl):.3e} "
-          f"= {np.linalg.norm(dl) / l_scale:.2e} of sum|L_i|, {np.linalg.norm(dl) / np.linalg.norm(l0):.2e} of |L0|; "
-          f"bound int sum delta|F_t| dt = {bound:.3e}; |dL - int defect| = {np.abs(dl - integral).max():.2e}")
-    assert np.abs(dl - integral).max() < 1e-12 * l_scale
-    # ... and is bounded by int sum delta |F_t| dt, itself of order (delta / R) x the angular impulse of
-    # the contact torques: measured 9.2e-5 of sum |L_i| (1.3e-3 of |L_0|) after 3000 steps, 537 collisions
-    assert np.linalg.norm(dl) <= bound
-    assert np.linalg.norm(dl) < 1e-3 * l_scale
-    assert np.linalg.norm(dl) > 1e3 * 1e-16 * l_scale  # a real, not a round-off, defect
+    assert np.abs(l1 - l0).max() < 1e-12 * l_scale, (np.abs(l1 - l0).max() / l_scale)
 
 
 # --- 6. a sliding sphere starts to roll ---------------------------------------------------------------------

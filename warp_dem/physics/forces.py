@@ -100,13 +100,18 @@ def make_force_kernel(features: Features):
             if wp.static(not single):
                 c = pair_constants[row + particle_material[j]]
             v_c = v - velocities[j]
+            # lever arms to the contact point, mid-way through the overlap (as LAMMPS and YADE): the
+            # contact velocity of two spheres turning rigidly together is then exactly zero, and the
+            # contact torques conserve angular momentum exactly
+            arm_i = ri - scalar(0.5) * overlap
+            arm_j = rj - scalar(0.5) * overlap
             if wp.static(friction):
-                v_c = v_c + wp.cross(ri * w + rj * angular_velocities[j], n)
+                v_c = v_c + wp.cross(arm_i * w + arm_j * angular_velocities[j], n)
             v_cd = v_c
             if wp.static(predicted):
                 v_cd = v_d - velocities_predicted[j]
                 if wp.static(friction):
-                    v_cd = v_cd + wp.cross(ri * w_d + rj * angular_velocities_predicted[j], n)
+                    v_cd = v_cd + wp.cross(arm_i * w_d + arm_j * angular_velocities_predicted[j], n)
             xi_old = xi_zero
             if wp.static(friction):
                 xi_old = contact_history[base + k]
@@ -119,8 +124,8 @@ def make_force_kernel(features: Features):
             wp.atomic_sub(forces, j, f)
             if wp.static(friction):
                 tn = wp.cross(n, f_t)
-                t_i = t_i + ri * tn
-                wp.atomic_add(torques, j, rj * tn)
+                t_i = t_i + arm_i * tn
+                wp.atomic_add(torques, j, arm_j * tn)
             if wp.static(rolling):
                 m_old = xi_zero
                 if wp.static(spring):

@@ -2,7 +2,9 @@
 
 Conventions (physics-reference §1.1): ``normal`` is the unit vector from particle i to its partner j,
 ``overlap`` delta = R_i + R_j - |x_j - x_i| > 0, and ``v_contact`` the velocity of i's contact point
-relative to j's, v_c = (v_i - v_j) + (R_i w_i + R_j w_j) x n. The law returns the normal force magnitude
+relative to j's, v_c = (v_i - v_j) + (a_i w_i + a_j w_j) x n, with lever arms a = R - delta/2 to the
+mid-overlap contact point between spheres (physics/forces.py) and a = R for a sphere on a wall
+(physics/walls.py, the LIGGGHTS-PFM Chung & Ooi convention). The law returns the normal force magnitude
 F_n >= 0 (pushing i along -n), the tangential force on i, and the updated tangential spring.
 
 Normal (Hertz 1882; Lee & Gardner eq. for F_par):  F_n = max(k_n delta^(3/2) + c_n ddelta/dt, 0),
