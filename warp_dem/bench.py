@@ -151,5 +151,41 @@ def format_bench(r: dict) -> str:
     return "\n".join(lines)
 
 
-if __name__ == "__main__":
-    print(format_bench(run_bench(int(sys.argv[1]), int(sys.argv[2]))))
+def scaling_report(json_paths, png_path=None) -> str:
+    """A markdown table of ``warp-dem bench --json`` results, and optionally a PNG of the cost per
+    particle-step against N (matplotlib, the ``plot`` extra)."""
+    import json
+
+    rows = sorted((json.loads(open(p).read()) for p in json_paths), key=lambda r: (r["precision"], r["particles"]))
+    lines = ["| particles | precision | steps | wall s | particle-steps/s | ns per particle-step | contacts/s | "
+             "contacts/particle | rebuilds | arrays B/particle | peak RSS MiB | packing fraction | coordination |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['particles']} | {r['precision']} | {r['steps']} | {r['seconds']:.1f} | "
+                     f"{r['particle_steps_per_second']:.3g} | {1e9 / r['particle_steps_per_second']:.0f} | "
+                     f"{r['contacts_per_second']:.3g} | {r['mean_contacts_per_particle']:.2f} | {r['rebuilds']} | "
+                     f"{r['simulation_bytes_per_particle']:.0f} | {r['peak_memory_bytes'] / 2**20:.0f} | "
+                     f"{r['packing_fraction']:.4f} | {r['coordination']:.3f} |")
+    if png_path:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(6, 4), dpi=90)
+        for prec in sorted({r["precision"] for r in rows}):
+            sel = [r for r in rows if r["precision"] == prec]
+            ax.loglog([r["particles"] for r in sel], [1e9 / r["particle_steps_per_second"] for r in sel], "o-",
+                      label=prec)
+        ax.set_xlabel("particles N")
+        ax.set_ylabel("wall ns per particle-step")
+        ax.set_title("pour benchmark, one CPU core")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(png_path)
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":  # python -m warp_dem.bench table.png run1.json run2.json ...
+    print(scaling_report(sys.argv[2:], sys.argv[1]))
