@@ -12,7 +12,7 @@ import time
 import numpy as np
 import warp as wp
 
-from .scenes.pour import POUR_DT, POUR_STEPS, pour_lattice, pour_scene
+from .scenes.pour import POUR_DT, POUR_STEPS, benchmark_scene, pour_lattice
 from .simulation import Simulation
 
 
@@ -98,10 +98,10 @@ def profile(sim: Simulation, steps: int) -> dict:
 
 
 def run_bench(particles: int, steps: int = POUR_STEPS, precision: str = "float32", device: str = "cpu",
-              profile_steps: int = 0, **sim_options) -> dict:
+              profile_steps: int = 0, scene: str = "pour", **sim_options) -> dict:
     lattice = pour_lattice(particles)
-    scene = pour_scene(*lattice)
-    warm = Simulation(pour_scene(2, 2, 2), dt=POUR_DT, precision=precision, device=device, **sim_options)
+    name, scene = scene, benchmark_scene(scene, *lattice)
+    warm = Simulation(benchmark_scene(name, 2, 2, 2), dt=POUR_DT, precision=precision, device=device, **sim_options)
     warm.step(2)  # compiles every kernel of this feature set (cached for the timed run)
     sim = Simulation(scene, dt=POUR_DT, precision=precision, device=device, **sim_options)
     n = sim.model.num_particles
@@ -124,7 +124,8 @@ def run_bench(particles: int, steps: int = POUR_STEPS, precision: str = "float32
         "mean_contacts_per_particle": 2.0 * mean_contacts / n,
         "rebuilds": sim.rebuilds, "peak_memory_bytes": _peak_rss_bytes(),
         "simulation_bytes_per_particle": sim.memory_bytes() / n,
-        "device": str(sim.device), "precision": precision,
+        "device": str(sim.device), "precision": precision, "scene": name,
+        "specialized": sim_options.get("specialize", True),
     }
     out.update(bed_statistics(sim))
     if profile_steps:
@@ -134,7 +135,7 @@ def run_bench(particles: int, steps: int = POUR_STEPS, precision: str = "float32
 
 def format_bench(r: dict) -> str:
     lines = [
-        f"pour benchmark: {r['particles']} particles (lattice {'x'.join(map(str, r['lattice']))}), {r['steps']} steps, "
+        f"{r['scene']} benchmark{'' if r['specialized'] else ' (general kernels)'}: {r['particles']} particles (lattice {'x'.join(map(str, r['lattice']))}), {r['steps']} steps, "
         f"{r['precision']} on {r['device']}",
         f"  wall seconds            {r['seconds']:.3f}",
         f"  particle-steps/s        {r['particle_steps_per_second']:.4g}",

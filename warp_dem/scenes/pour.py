@@ -46,3 +46,32 @@ def pour_scene(nx: int, ny: int, nz: int, material: Material = POUR_MATERIAL) ->
                           ((0, 0, 0), (0, 1, 0)), ((0, ly, 0), (0, -1, 0))]:
         scene.add_plane(point, normal, material)
     return scene
+
+
+GAS_MATERIAL = Material(density=2500.0, youngs_modulus=5.0e6, poisson_ratio=0.3, restitution=1.0, friction=0.0)
+BENCH_SCENES = ("pour", "gas", "cluster")
+
+
+def benchmark_scene(name: str, nx: int, ny: int, nz: int) -> Scene:
+    """The pour, or a variant that needs less physics (for measuring what specialisation saves):
+    "gas": elastic frictionless spheres (no tangential history, no spin) with random velocities
+    (sigma 0.1 m/s, seed 12345) in a closed box, no gravity; "cluster": the pour's frictional spheres
+    with no walls and no gravity, all moving towards the lattice centre at 0.1 m/s."""
+    if name == "pour":
+        return pour_scene(nx, ny, nz)
+    if name not in BENCH_SCENES:
+        raise ValueError(f"scene={name!r}; allowed: {BENCH_SCENES}")
+    base = pour_scene(nx, ny, nz)
+    rng = np.random.default_rng(12345)
+    scene = Scene(gravity=(0.0, 0.0, 0.0))
+    if name == "gas":
+        scene.add_spheres(base.positions, POUR_RADIUS, GAS_MATERIAL, velocities=rng.normal(0.0, 0.1, base.positions.shape))
+        top = nz * POUR_SPACING
+        for p in base.planes:
+            scene.add_plane(p.point, p.normal)
+        scene.add_plane((0.0, 0.0, top), (0.0, 0.0, -1.0))
+    else:
+        d = base.positions.mean(0) - base.positions
+        v = 0.1 * d / np.maximum(np.linalg.norm(d, axis=1), 1e-12)[:, None]
+        scene.add_spheres(base.positions, POUR_RADIUS, POUR_MATERIAL, velocities=v)
+    return scene
