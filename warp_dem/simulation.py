@@ -7,6 +7,7 @@ the scene, and advances it. ``step`` reads as the algorithm:
 
 from __future__ import annotations
 
+import dataclasses
 import time as _time
 
 import numpy as np
@@ -19,12 +20,36 @@ from .model import Model
 from .physics.forces import make_force_kernel
 from .scene import Scene
 from .state import State
-import dataclasses
-
 from .timestep import accuracy_choice, automatic_dt, expected_impact_speed, fall_heights
 
 
 INTEGRATORS = ("verlet", "euler", "verlet_predicted")
+
+
+def _check_options(dt, skin, max_neighbors, max_overlap, check_every, energy_tolerance, rolling, damping,
+                   integrator, accuracy, damping_reference_speed) -> None:
+    """Reject bad options with the parameter, its value and the allowed range, before any kernel runs."""
+    choices = [("integrator", integrator, (None,) + INTEGRATORS), ("rolling", rolling, ("cdt", "epsd2")),
+               ("damping", damping, ("restitution", "viscous"))]
+    for name, val, allowed in choices:
+        if val not in allowed:
+            raise ValueError(f"Simulation: {name}={val!r}; allowed: {allowed}")
+    for name, val, ok, rng in [
+        ("dt", dt, dt is None or (np.isfinite(dt) and dt > 0), "> 0 s, or None for automatic"),
+        ("skin", skin, skin is None or (np.isfinite(skin) and skin >= 0), ">= 0 m, or None"),
+        ("max_neighbors", max_neighbors, max_neighbors is None or max_neighbors >= 1, ">= 1, or None"),
+        ("max_overlap", max_overlap, 0 < max_overlap <= 1, "0 < max_overlap <= 1"),
+        ("check_every", check_every, check_every >= 1, ">= 1"),
+        ("energy_tolerance", energy_tolerance, energy_tolerance > 0, "> 0"),
+        ("damping_reference_speed", damping_reference_speed,
+         damping_reference_speed is None or damping_reference_speed > 0, "> 0 m/s, or None"),
+        ("accuracy", accuracy, accuracy is None or (isinstance(accuracy, (int, float)) and 0 < accuracy < 1),
+         "0 < accuracy < 1, or None"),
+    ]:
+        if not ok:
+            raise ValueError(f"Simulation: {name}={val!r} is out of range; allowed: {rng}")
+    if accuracy is not None and (dt is not None or integrator is not None):
+        raise ValueError("Simulation: accuracy= picks dt and integrator; give either accuracy or dt/integrator")
 
 
 class Simulation:
@@ -57,30 +82,11 @@ class Simulation:
                  check_every: int = 500, use_graph: bool = True, rolling: str = "epsd2",
                  energy_tolerance: float = 0.05, integrator: str | None = None, specialize: bool = True,
                  accuracy: float | None = None):
-        if accuracy is not None:
-            if not (isinstance(accuracy, (int, float)) and 0 < accuracy < 1):
-                raise ValueError(f"Simulation: accuracy={accuracy!r} is out of range; allowed: 0 < accuracy < 1")
-            if dt is not None or integrator is not None:
-                raise ValueError("Simulation: accuracy= picks dt and integrator; give either accuracy or dt/integrator")
+        _check_options(dt=dt, skin=skin, max_neighbors=max_neighbors, max_overlap=max_overlap,
+                       check_every=check_every, energy_tolerance=energy_tolerance, rolling=rolling,
+                       damping=damping, integrator=integrator, accuracy=accuracy,
+                       damping_reference_speed=damping_reference_speed)
         integrator = integrator or "verlet"
-        if integrator not in INTEGRATORS:
-            raise ValueError(f"integrator={integrator!r}; allowed: {INTEGRATORS}")
-        if rolling not in ("cdt", "epsd2"):
-            raise ValueError(f"rolling={rolling!r}; allowed: 'cdt', 'epsd2'")
-        if damping not in ("restitution", "viscous"):
-            raise ValueError(f"damping={damping!r}; allowed: 'restitution', 'viscous'")
-        for name, val, ok, rng in [
-            ("dt", dt, dt is None or (np.isfinite(dt) and dt > 0), "> 0 s, or None for automatic"),
-            ("skin", skin, skin is None or (np.isfinite(skin) and skin >= 0), ">= 0 m, or None"),
-            ("max_neighbors", max_neighbors, max_neighbors is None or max_neighbors >= 1, ">= 1, or None"),
-            ("max_overlap", max_overlap, 0 < max_overlap <= 1, "0 < max_overlap <= 1"),
-            ("check_every", check_every, check_every >= 1, ">= 1"),
-            ("energy_tolerance", energy_tolerance, energy_tolerance > 0, "> 0"),
-            ("damping_reference_speed", damping_reference_speed,
-             damping_reference_speed is None or damping_reference_speed > 0, "> 0 m/s, or None"),
-        ]:
-            if not ok:
-                raise ValueError(f"Simulation: {name}={val!r} is out of range; allowed: {rng}")
         wp.init()
         self.device = wp.get_device(device)
         self.scene = scene
