@@ -21,11 +21,52 @@ def _bench(args) -> int:
 
     from .bench import format_bench, run_bench
 
-    options = {"use_graph": not args.no_graph}
+    options = {"use_graph": not args.no_graph, "specialize": not args.general}
     if args.skin is not None:
         options["skin"] = args.skin
-    r = run_bench(args.particles, args.steps, args.precision, args.device, profile_steps=args.profile, **options)
+    r = run_bench(args.particles, args.steps, args.precision, args.device, profile_steps=args.profile,
+                  scene=args.scene, **options)
     print(json.dumps(r) if args.json else format_bench(r))
+    return 0
+
+
+def _validate(args) -> int:
+    from .validation import suite
+
+    flags = [("--quick", args.quick), ("--no-float32", args.no_float32)]
+    command = " ".join(["warp-dem validate"] + [f for f, on in flags if on]
+                       + [f"{f} {p}" for f, p in (("--report", args.report), ("--json", args.json)) if p])
+    progress = None if args.quiet else (lambda text: print(f"  {text}", file=sys.stderr, flush=True))
+    result = suite.run_suite(quick=args.quick, with_float32=not args.no_float32, progress=progress,
+                             command=command)
+    print(suite.format_table(result["rows"]))
+    print(suite.summary_line(result["summary"]))
+    if args.json:
+        suite.write_json(result, args.json)
+        print(f"validate: wrote {args.json}")
+    if args.report:
+        from .validation.report import write_report
+
+        for line in write_report(result, args.report):
+            print(f"validate: {line}")
+    return 0 if result["summary"]["passed"] else 1
+
+
+def _tradeoff(args) -> int:
+    from .tradeoff import run_tradeoff
+
+    if args.jobs < 1:
+        raise ValueError(f"--jobs {args.jobs} is out of range; allowed: >= 1")
+    command = f"warp-dem tradeoff{' --quick' if args.quick else ''} --out {args.out} --jobs {args.jobs}"
+    progress = None if args.quiet else (lambda text: print(f"  {text}", file=sys.stderr, flush=True))
+    r = run_tradeoff(args.out, quick=args.quick, jobs=args.jobs, progress=progress, command=command)
+    from .tradeoff.report import stats_for_print
+
+    print(f"tradeoff: {len(r['rows'])} runs in {r['seconds']:.0f} s ({stats_for_print(r['rows'])})")
+    for name in r["files"]:
+        print(f"tradeoff: wrote {args.out}/{name}")
+    if not any(n.endswith(".png") for n in r["files"]):
+        print("tradeoff: no charts (matplotlib missing): pip install 'warp-dem[plot]'")
     return 0
 
 
@@ -58,7 +99,35 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--skin", type=float, default=None,
                    help="neighbour-list skin [m]; 0 rebuilds the list every step [0.2 x radius]")
     b.add_argument("--no-graph", action="store_true", help="launch kernels one by one instead of a captured graph")
+    b.add_argument("--scene", choices=["pour", "gas", "cluster"], default="pour",
+                   help="pour: the benchmark; gas: elastic frictionless spheres in a closed box, no gravity; "
+                        "cluster: frictional spheres colliding, no walls, no gravity [pour]")
+    b.add_argument("--general", action="store_true",
+                   help="compile the general kernels instead of the ones specialised to the scene")
     b.set_defaults(func=_bench)
+    v = sub.add_parser("validate", help="run the validation suite (Chung & Ooi tests 1-8, kinematics, energy, "
+                                        "objectivity) and print measured vs reference",
+                       description="Run every validation case in float64 (and again in float32, reported beside "
+                                   "it, never failing), print the table of measured vs reference values, and exit "
+                                   "non-zero if any checked row fails.")
+    v.add_argument("--quick", action="store_true", help="smaller variants of every case (under a minute)")
+    v.add_argument("--json", metavar="PATH", help="write the rows and a summary as JSON")
+    v.add_argument("--report", metavar="DIR", help="write DIR/README.md and PNG plots (plots need matplotlib: "
+                                                   "pip install warp-dem[plot])")
+    v.add_argument("--no-float32", action="store_true", help="skip the float32 rerun")
+    v.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    v.set_defaults(func=_validate)
+    t = sub.add_parser("tradeoff", help="speed vs accuracy of the method choices (integrator, precision, damping, "
+                                        "neighbour policy) over dt/t_R = 0.02-2",
+                       description="Run single-contact (Chung & Ooi tests 1, 3, 4) and many-particle (pour, elastic "
+                                   "gas) benchmarks for every method and dt, classify each run ok / inaccurate / "
+                                   "failed (by the run-time detectors), and write runs.csv, restitution_error.csv, "
+                                   "summary.md and PNG charts (charts need matplotlib: pip install warp-dem[plot]).")
+    t.add_argument("--quick", action="store_true", help="a handful of runs (under a minute)")
+    t.add_argument("--out", default="tradeoff", help="output directory [tradeoff]")
+    t.add_argument("--jobs", type=int, default=2, help="worker processes [2]")
+    t.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    t.set_defaults(func=_tradeoff)
     return p
 
 

@@ -431,6 +431,8 @@ def case7(omega0: float, dt_fraction: float = 0.01, speed: float = 0.2, restitut
 
 def run_all() -> dict:
     """Run every case once at the settings the test suite uses; returns plain results."""
+    from .chung_ooi_spin import case5, case6, case8, elastic_order
+
     return {
         "table": table_check(),
         "test1": [case1(m) for m in ("glass", "limestone")],
@@ -441,4 +443,20 @@ def run_all() -> dict:
         "test3_dt": restitution_study(),
         "test4": [case4(th) for th in range(5, 90, 5)],
         "test7": [case7(w) for w in (0.175, 1.0, 21.0)],
+        "test5": [case5(v, m) for m in ("steel", "polyethylene") for v in (1.0, 5.0, 10.0, 21.0)],
+        "test6": [case6(w, m) for m in ("al_alloy_033", "nylon") for w in (0.175, 2.5, 8.5, 21.0)],
+        "test8": [case8(w, m) for m in ("al_alloy_033", "nylon") for w in (0.175, 2.5, 8.5, 21.0)],
+        "elastic_order": elastic_order(),
     }
+
+
+#: tests 5, 6 and 8 and the dt-convergence study live in chung_ooi_spin.py (kept short); re-exported here
+_SPIN = ("case5", "case6", "case8", "spin_impact", "elastic_order", "SpinImpact", "T5_SPEEDS", "T6_SPINS")
+
+
+def __getattr__(name):
+    if name in _SPIN:
+        from . import chung_ooi_spin
+
+        return getattr(chung_ooi_spin, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

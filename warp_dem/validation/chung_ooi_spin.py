@@ -6,6 +6,8 @@ spins in the x-z plane. All tangential quantities are the x component of the con
 v_c = (v_1 - v_2) + (R_1 w_1 + R_2 w_2) x n (n from sphere 1 to its partner: n = -z), so
 V_st = v_c,x before and V'_st after the contact, and "R w'" is the spin's contribution to v_c,x,
 -R w_y: friction drives it negative. V_cn = approach speed, V'_cn = separation speed (both > 0).
+These use the full radii (the surface points, before and after the contact); the package's sphere-pair
+law uses lever arms R - delta/2 to the mid-overlap contact point, which moves test 8 by O(delta/R).
 
 Rigid-body sliding limits (friction saturated through the contact, normal impulse m v (1 + e); the
 code's Coulomb cap is mu max(F_n, 0) with the clipped normal force, whose impulse is exactly m v (1 + e)
