@@ -126,14 +126,11 @@ AXES = {
 }
 
 
-def _rigid_rotation(axis, total_deg: float, steps: int, load_steps: int, kinematics: str, precision: str,
-                    rate: float = 10.0):
+def _rigid_rotation(axis, total_deg: float, steps: int, load_steps: int, precision: str, rate: float = 10.0):
     """Load a sticking contact (n0 = z) with ``load_steps`` steps of tangential velocity along x, rest
     one step (v_c = 0: F_t = -k_t xi), then rotate the pair rigidly about ``axis`` through ``total_deg``
-    in ``steps`` equal steps at ``rate`` rad/s (dt = step angle / rate). ``kinematics``: "co-moving"
-    (v_c = 0: the two bodies' velocities at their common contact point, lever arms R - delta/2) or
-    "kernel" (v_c as forces.py computes it for a rigid rotation w of both spheres,
-    (v_i - v_j) + (R_i w + R_j w) x n = delta w x n)."""
+    in ``steps`` equal steps at ``rate`` rad/s (dt = step angle / rate). The contact velocity of a rigid
+    rotation is zero: the force kernel takes both lever arms to the contact point (R - delta/2)."""
     n0 = np.array([0.0, 0.0, 1.0])
     c = _contact(0.5)
     f_cap = FRICTION * 4.0 / 3.0 * c["youngs"] * math.sqrt(c["r_eff"]) * OVERLAP**1.5
@@ -142,13 +139,10 @@ def _rigid_rotation(axis, total_deg: float, steps: int, load_steps: int, kinemat
     dt = dtheta / rate
     # the spring reaches 40 % of the Coulomb cap (the dashpot adds < 0.1 % while loading)
     u = 0.4 * f_cap / (k_t * load_steps * dt)
-    omega = rate * np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
     rots = [rotation_matrix(axis, dtheta * (k + 1)) for k in range(steps)]
     normal = [n0] * (load_steps + 1) + [r @ n0 for r in rots]
     v_c = [np.array([u, 0.0, 0.0])] * load_steps + [np.zeros(3)]
-    for r in rots:
-        n = r @ n0
-        v_c.append(OVERLAP * np.cross(omega, n) if kinematics == "kernel" else np.zeros(3))
+    v_c += [np.zeros(3)] * steps
     out = run_sequence(normal, np.full(len(normal), OVERLAP), v_c, dt=dt, precision=precision)
     ft0 = out["f_t"][load_steps]
     ft = out["f_t"][load_steps + 1:]
@@ -181,7 +175,7 @@ def rigid_rotation(precision: str = "float64", quick: bool = False, total_deg: f
     rows, curves = [], {}
     name = "objectivity.rigid_rotation"
     for label, axis in AXES.items():
-        r = _rigid_rotation(axis, total_deg, steps, LOAD_STEPS, "co-moving", precision)
+        r = _rigid_rotation(axis, total_deg, steps, LOAD_STEPS, precision)
         rows.append(result_row(name, f"{label}: loaded spring |F_t0|/(mu F_n) (sticking)", r["cap_fraction"], 0.4,
                                1e-9))
         rows.append(result_row(name, f"{label}: max ||F_t|/|F_t0| - 1|", np.abs(r["magnitude_error"]).max(),
@@ -199,33 +193,25 @@ def rigid_rotation(precision: str = "float64", quick: bool = False, total_deg: f
 
 
 def rigid_rotation_kernel(precision: str = "float64", quick: bool = False, total_deg: float = 90.0):
-    """Known deviations (rows expected to FAIL): the same rigid rotations with the contact velocity the
-    package's force kernel computes for two spheres rotating rigidly with w: v_c = (v_i - v_j) +
-    (R_i w + R_j w) x n = (R_i + R_j - d) w x n = delta w x n, because the lever arms are the full radii
-    (Chung & Ooi / LIGGGHTS convention) and the two surface points are delta apart. The spring then
-    grows by delta dtheta per step, ~11 % of the loaded spring per degree (xi0 = 0.155 delta), and reaches
-    the Coulomb cap (xi = 0.39 delta) after 13.4 degrees (20.5 for the axis along xi, where the growth is
-    perpendicular to xi); then the contact slides (``curves["slip_angle_deg_*"]``).
-    Also the twist about n: v_c = 0 and the spring keeps its lab-frame direction, so F_t ends 90 degrees
-    off the rotated F_t0 (YADE's ScGeom::rotate adds a twist term; the LIGGGHTS/LAMMPS updates of
-    physics-reference §3.5 project only, as here).
+    """Known deviation (a row expected to FAIL): a rigid twist of the pair about the contact normal. The
+    force kernel's contact velocity of two spheres turning rigidly together is exactly zero (lever arms
+    R - delta/2 to the contact point, physics/forces.py), so tilts keep |F_t| and turn it with the pair
+    (``rigid_rotation``); but a twist about n leaves the projected spring in its lab-frame direction,
+    so F_t ends 90 degrees off the rotated F_t0. YADE's ScGeom::rotate adds a twist term; the
+    LIGGGHTS/LAMMPS updates of physics-reference §3.5 project only, as here.
     """
     steps = 90 if quick else 900
     rows, curves = [], {}
     name = "objectivity.rigid_rotation_kernel"
     for label, axis in AXES.items():
-        r = _rigid_rotation(axis, total_deg, steps, LOAD_STEPS, "kernel", precision)
-        if label.startswith("twist"):
-            rows.append(result_row(name, f"{label}: max angle(F_t, R F_t0) [rad]", r["direction_error"].max(),
-                                   0.0, 1e-6, "abs"))
-        else:
-            rows.append(result_row(name, f"{label}, kernel v_c = delta w x n: max ||F_t|/|F_t0| - 1|",
-                                   np.abs(r["magnitude_error"]).max(), 0.0, 1e-6, "abs"))
-        key = label.split()[0] + ("_xi" if "along xi" in label else "")
+        if not label.startswith("twist"):
+            continue
+        r = _rigid_rotation(axis, total_deg, steps, LOAD_STEPS, precision)
+        rows.append(result_row(name, f"{label}: max angle(F_t, R F_t0) [rad]", r["direction_error"].max(),
+                               0.0, 1e-6, "abs"))
+        key = label.split()[0]
         curves[f"angle_deg_{key}"] = r["angle_deg"]
-        curves[f"magnitude_error_{key}"] = r["magnitude_error"]
         curves[f"direction_error_{key}"] = r["direction_error"]
-        curves[f"slip_angle_deg_{key}"] = np.array([r["slip_angle_deg"]])
     return rows, curves
 
 
