@@ -18,15 +18,9 @@ from .simulation import Simulation
 
 def count_contacts(sim: Simulation) -> int:
     """Touching sphere-sphere pairs plus sphere-wall contacts at the current positions (host side)."""
-    c, m = sim.contacts, sim.model
     x = sim.state.positions.numpy().astype(np.float64)
-    r = m.radius_np
-    k = c.capacity
-    count = np.minimum(c.neighbor_count.numpy(), k)
-    slot = np.arange(k)[None, :] < count[:, None]
-    i = np.repeat(np.arange(m.num_particles), k).reshape(-1, k)[slot]
-    j = c.neighbor_partner.numpy().reshape(-1, k)[slot]
-    pairs = int(np.sum(np.linalg.norm(x[i] - x[j], axis=1) < r[i] + r[j]))
+    r = sim.model.radius_np
+    pairs = len(sim.contacts.touching_pairs(x)[0])
     walls = 0
     for p in sim.scene.planes:
         walls += int(np.sum((x - p.point) @ p.normal < r))
@@ -56,14 +50,8 @@ def bed_statistics(sim: Simulation, z_range=(4e-3, 8e-3), margin: float = 2.4e-3
     vol = _cap_volume(r, z1 - bottom) - _cap_volume(r, z0 - bottom)
     area = float(np.prod(np.clip(x1 - x0, 0.0, None)))
     phi = float(np.sum(vol[inside]) / (area * (z1 - z0))) if area > 0 else float("nan")
-    c = sim.contacts
-    k = c.capacity
-    count = np.minimum(c.neighbor_count.numpy(), k)
-    slot = np.arange(k)[None, :] < count[:, None]
-    i = np.repeat(np.arange(len(r)), k).reshape(-1, k)[slot]
-    j = c.neighbor_partner.numpy().reshape(-1, k)[slot]
-    touching = np.linalg.norm(x[i] - x[j], axis=1) < r[i] + r[j]
-    z_per = np.bincount(i[touching], minlength=len(r)) + np.bincount(j[touching], minlength=len(r))
+    i, j = sim.contacts.touching_pairs(x)
+    z_per = np.bincount(i, minlength=len(r)) + np.bincount(j, minlength=len(r))
     region = inside & (x[:, 2] >= z0) & (x[:, 2] <= z1)
     return {"packing_fraction": phi, "coordination": float(z_per[region].mean()) if region.any() else float("nan"),
             "region_particles": int(region.sum())}

@@ -133,6 +133,18 @@ class Contacts:
         if m.features.rolling_history:
             wp.copy(self.contact_rolling, self._rolling)
 
+    def touching_pairs(self, positions_np: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Host-side (i, j) index arrays of the listed pairs that overlap at ``positions_np`` (N,3),
+        for diagnostics (energy budget, contact counts); never called in the step loop."""
+        k = self.capacity
+        count = np.minimum(self.neighbor_count.numpy(), k)
+        slot = np.arange(k)[None, :] < count[:, None]
+        i = np.repeat(np.arange(len(count)), k).reshape(-1, k)[slot]
+        j = self.neighbor_partner.numpy().reshape(-1, k)[slot]
+        x, r = positions_np, self.model.radius_np
+        touching = np.linalg.norm(x[i] - x[j], axis=1) < r[i] + r[j]
+        return i[touching], j[touching]
+
     def memory_bytes(self) -> int:
         arrays = [self.neighbor_count, self.neighbor_partner, self.contact_history, self._count,
                   self._partner, self._history, self.position_at_build, self.wall_history,

@@ -239,12 +239,7 @@ class Simulation:
         an energy scale (initial kinetic + elastic + the potential energy of falling to the lowest sphere or floor)."""
         m, sc = self.model, self.scene
         x = self.state.positions.numpy().astype(np.float64)
-        c = self.contacts
-        k = c.capacity
-        cnt = np.minimum(c.neighbor_count.numpy(), k)
-        slot = np.arange(k)[None, :] < cnt[:, None]
-        i = np.repeat(np.arange(m.num_particles), k).reshape(-1, k)[slot]
-        j = c.neighbor_partner.numpy().reshape(-1, k)[slot]
+        i, j = self.contacts.touching_pairs(x)
         mi = sc.material_index
         youngs = np.array([[p.youngs for p in row] for row in m.pairs])[mi[i], mi[j]]
         wall_youngs = (np.array([[p.youngs for p in row] for row in m.wall_pairs]).reshape(m.num_materials, -1)[mi]
