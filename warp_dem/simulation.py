@@ -247,8 +247,12 @@ class Simulation:
         planes = [(p.point, p.normal) for p in sc.planes]
         w0 = dg.elastic_energy(x, m.radius_np, np.stack([i, j], 1), youngs, planes, wall_youngs)
         e0 = self.mechanical_energy()
-        fall = float(np.sum(m.mass_np * np.linalg.norm(sc.gravity) * fall_heights(sc)))
-        return e0 + w0, max(self.kinetic_energy() + w0 + fall, 1e-300)
+        g = np.linalg.norm(sc.gravity)
+        fall = float(np.sum(m.mass_np * g * fall_heights(sc)))
+        # potential energy noise of positions rounded to the precision, far from the origin
+        eps = np.finfo(np.float64 if m.features.scalar == wp.float64 else np.float32).eps
+        noise = float(np.sum(m.mass_np) * g * 1e3 * eps * (np.abs(x).max() + m.radius_max))
+        return e0 + w0, max(self.kinetic_energy() + w0 + fall + noise, 1e-300)
 
     def _check_energy(self) -> None:
         e = self.mechanical_energy()
