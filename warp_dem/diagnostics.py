@@ -28,19 +28,22 @@ class SimulationError(RuntimeError):
 
 
 def check(status: np.ndarray, capacity: int, dt: float, rayleigh_time: float, max_overlap: float) -> None:
-    """Raise ``SimulationError`` with a diagnostic if the status word reports a problem."""
-    step = int(status[ERROR_STEP])
+    """Raise ``SimulationError`` with a diagnostic if the status word reports a problem. Every flagged
+    condition is listed (the first in time is not known per condition: the step is the first of any);
+    each names the highest-numbered particle that raised it."""
     hint = (f"likely cause: dt={dt:.3g} s is too large for the contact stiffness (Rayleigh time "
             f"{rayleigh_time:.3g} s; dt/t_R={dt / rayleigh_time:.3g}) or impacts are faster than the "
             "time step resolves; lower dt")
-    if status[NONFINITE_PARTICLE]:
-        raise SimulationError(f"particle {status[NONFINITE_PARTICLE] - 1} has a non-finite position or "
-                              f"velocity at step {step}; {hint}")
+    found = []
     if status[OVERLAP_PARTICLE]:
-        raise SimulationError(f"particle {status[OVERLAP_PARTICLE] - 1} overlaps a neighbour by more than "
-                              f"{max_overlap:.3g} of the smaller radius at step {step}; {hint}")
+        found.append(f"particle {status[OVERLAP_PARTICLE] - 1} overlaps a neighbour or wall by more than "
+                     f"{max_overlap:.3g} of the smaller radius")
     if status[WALL_PARTICLE]:
-        raise SimulationError(f"particle {status[WALL_PARTICLE] - 1} passed through a wall at step {step}; {hint}")
+        found.append(f"particle {status[WALL_PARTICLE] - 1} passed through a wall")
+    if status[NONFINITE_PARTICLE]:
+        found.append(f"particle {status[NONFINITE_PARTICLE] - 1} has a non-finite position or velocity")
+    if found:
+        raise SimulationError(f"at step {int(status[ERROR_STEP])}: " + "; ".join(found) + f"; {hint}")
     if status[OVERFLOW_COUNT] > capacity:
         raise SimulationError(f"neighbour capacity exceeded: particle {status[OVERFLOW_PARTICLE] - 1} has "
                               f"{status[OVERFLOW_COUNT]} candidate neighbours but max_neighbors={capacity}; "

@@ -3,7 +3,8 @@
 One kernel does a kick v += h_k (F/m + g), w += h_k T/I, then a drift x += h_d v, q <- exp(h_d w/2) q.
 A step is kick(dt/2) drift(dt) | forces | kick(dt/2); consecutive steps fuse the closing and opening
 half kicks into one kick(dt) (leapfrog), so each step is two passes over the particles and the
-velocities are synchronised with the positions whenever ``Simulation.step`` returns. The dashpots
+velocities are synchronised with the positions whenever ``Simulation.step`` returns (with
+``integrator="euler"``, symplectic Euler, they are the velocities of the last kick, half a step ahead). The dashpots
 therefore see the half-step velocity, as in LAMMPS/LIGGGHTS ``nve/sphere``.
 Spheres have isotropic inertia, so I dw/dt = T needs no quaternions; the orientation is integrated
 exactly for a constant w over the step (a rotation by |w| h about w) and kept for output only.

@@ -48,11 +48,15 @@ class Material:
         _check("poisson_ratio", self.poisson_ratio, 0.0 <= self.poisson_ratio < 0.5, "0 <= poisson_ratio < 0.5")
         _check("restitution", self.restitution, 0.0 < self.restitution <= 1.0, "0 < restitution <= 1")
         _check("friction", self.friction, self.friction >= 0.0, ">= 0")
-        if self.static_friction is None:
-            object.__setattr__(self, "static_friction", float(self.friction))
-        _check("static_friction", self.static_friction, self.static_friction >= self.friction,
-               f">= friction ({self.friction}), or None for equal to friction")
+        if self.static_friction is not None:  # None stays None, so dataclasses.replace(friction=) follows
+            _check("static_friction", self.static_friction, self.static_friction >= self.friction,
+                   f">= friction ({self.friction}), or None for equal to friction")
         _check("rolling_friction", self.rolling_friction, self.rolling_friction >= 0.0, ">= 0")
+
+    @property
+    def mu_s(self) -> float:
+        """The static friction coefficient in effect: ``static_friction``, or ``friction`` if None."""
+        return self.friction if self.static_friction is None else self.static_friction
 
     @property
     def shear_modulus(self) -> float:
@@ -108,7 +112,7 @@ def pair_constants(a: Material, b: Material | None, damping: str = "restitution"
         shear=g_star,
         restitution=e,
         damping=coefficient,
-        static_friction=min(a.static_friction, other.static_friction),
+        static_friction=min(a.mu_s, other.mu_s),
         friction=min(a.friction, other.friction),
         rolling_friction=min(a.rolling_friction, other.rolling_friction),
     )

@@ -80,7 +80,7 @@ class Simulation:
                  damping: str = "restitution", skin: float | None = None, max_neighbors: int | None = None,
                  max_overlap: float = 0.25, damping_reference_speed: float | None = None,
                  check_every: int = 500, use_graph: bool = True, rolling: str = "epsd2",
-                 energy_tolerance: float = 0.05, integrator: str | None = None, specialize: bool = True,
+                 energy_tolerance: float = 0.01, integrator: str | None = None, specialize: bool = True,
                  accuracy: float | None = None):
         _check_options(dt=dt, skin=skin, max_neighbors=max_neighbors, max_overlap=max_overlap,
                        check_every=check_every, energy_tolerance=energy_tolerance, rolling=rolling,
@@ -195,7 +195,7 @@ class Simulation:
             left -= k
             self.steps += k
             self.time = self.steps * self.dt
-            self._check()
+            self._check(block=k)
 
     def _advance(self, k: int) -> None:
         g = self._graphs
@@ -213,7 +213,7 @@ class Simulation:
             wp.capture_launch(g["mid"])
         wp.capture_launch(g["close"])
 
-    def _check(self, initial: bool = False) -> None:
+    def _check(self, initial: bool = False, block: int = 0) -> None:
         """Read the device status word (once per ``check_every`` steps) and the energy budget."""
         status = self.status.numpy()
         if initial and (status[dg.OVERLAP_PARTICLE] or status[dg.WALL_PARTICLE]):
@@ -222,7 +222,7 @@ class Simulation:
                              f"max_overlap={self.max_overlap} of its radius (or its centre is behind a wall)")
         dg.check(status, self.contacts.capacity, self.dt, self.rayleigh_time, self.max_overlap)
         if not initial:
-            self._check_energy()
+            self._check_energy(block)
 
     def mechanical_energy(self) -> float:
         """Kinetic plus gravitational energy [J] (potential zero at the origin), reduced on the device."""
@@ -254,14 +254,14 @@ class Simulation:
         noise = float(np.sum(m.mass_np) * g * 1e3 * eps * (np.abs(x).max() + m.radius_max))
         return e0 + w0, max(self.kinetic_energy() + w0 + fall + noise, 1e-300)
 
-    def _check_energy(self) -> None:
+    def _check_energy(self, block: int) -> None:
         e = self.mechanical_energy()
         gain = (e - self._energy_bound) / self._energy_scale
         if gain > self.energy_tolerance:
             v = np.linalg.norm(self.state.velocities.numpy(), axis=1)
             raise dg.SimulationError(
                 f"energy runaway: kinetic + gravitational energy exceeds its initial bound by {gain:.3g} of the "
-                f"scene's energy scale ({self._energy_scale:.3g} J) within steps {self.steps - self.check_every}-"
+                f"scene's energy scale ({self._energy_scale:.3g} J) within steps {self.steps - block}-"
                 f"{self.steps}; fastest particle {int(np.argmax(v))} at {v.max():.3g} m/s; likely cause: dt="
                 f"{self.dt:.3g} s is too large (dt/t_R = {self.dt / self.rayleigh_time:.3g}); lower dt")
 

@@ -80,7 +80,7 @@ def accuracy_choice(model: Model, scene: Scene, accuracy: float) -> tuple[float,
     t_r, t_h = _times(model, scene)
     damped = any(c.restitution < 1.0 for row in model.pairs + model.wall_pairs for c in row)
     if damped:
-        integrator = "verlet_predicted"  # the same cost per step as verlet, 2.6x smaller damping error
+        integrator = "verlet_predicted"  # 1-2 % more per step than verlet, 1.8-2.6x smaller damping error
         steps = RESTITUTION_ERROR[integrator] / accuracy
         law = f"restitution error ~ {RESTITUTION_ERROR[integrator]}/N"
     else:
