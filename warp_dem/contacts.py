@@ -105,7 +105,6 @@ class Contacts:
         self.wall_rolling = wp.zeros(n * p if f.rolling_history else 1, dtype=f.vec3, device=dev)  # (N*P,) N m
         # Hash grid sized to the scene: a periodic hash, so particles leaving the box stay correct.
         self.cell = 2.0 * model.radius_max + self.skin
-        self._grid_dims = None
         self._kernel = make_build_kernel(f.scalar, f.friction, f.rolling_history)
         self.grid = None
 

@@ -8,7 +8,6 @@ the scene, and advances it. ``step`` reads as the algorithm:
 from __future__ import annotations
 
 import dataclasses
-import time as _time
 
 import numpy as np
 import warp as wp
@@ -280,20 +279,3 @@ class Simulation:
         """Bytes held on the device by the state, model and contacts."""
         arrays = [v for obj in (self.state, self.model) for v in vars(obj).values() if isinstance(v, wp.array)]
         return sum(a.capacity for a in arrays) + self.contacts.memory_bytes() + self.status.capacity
-
-    def run(self, duration: float, callback=None, frames: int = 0):
-        """Advance by ``duration`` seconds; with ``frames`` > 0 call ``callback(sim)`` after each of
-        ``frames`` equal chunks (and once at t = 0). Returns wall seconds."""
-        total = int(round(duration / self.dt))
-        t0 = _time.perf_counter()
-        if frames and callback:
-            callback(self)
-            done = 0
-            for k in range(1, frames + 1):
-                target = round(total * k / frames)
-                self.step(target - done)
-                done = target
-                callback(self)
-        else:
-            self.step(total)
-        return _time.perf_counter() - t0
