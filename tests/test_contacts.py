@@ -89,7 +89,7 @@ def test_hashgrid_half_list_equals_brute_force(precision, n, ratio, centre, skin
     sim = _static_sim(pos, rad, precision, skin=None if skin is None else skin * r0)
     assert sim.rebuilds == 1
     # brute force on the positions and radii as stored (float32 rounding included)
-    x = sim.state.positions.numpy().astype(np.float64)
+    x = sim.state.positions.numpy().astype(np.float64)  # internal order, as the list
     r = sim.model.particle_radius.numpy().astype(np.float64)
     i, j, d, rsum = _all_pairs(x, r)
     reach = rsum + sim.skin
@@ -127,7 +127,7 @@ def test_hashgrid_half_list_equals_brute_force(precision, n, ratio, centre, skin
     f = sim.state.forces.numpy().astype(np.float64)
     scale = fn.max()
     assert np.abs(f - f_expected).max() < (2e-3 if precision == "float32" else 1e-10) * scale
-    assert np.abs(sim.state.torques.numpy()).max() == 0.0  # at rest: no tangential force
+    assert np.abs(sim.state.numpy("torques")).max() == 0.0  # at rest: no tangential force
 
 
 def test_float64_hertz_force_is_exact_to_round_off():
@@ -136,10 +136,10 @@ def test_float64_hertz_force_is_exact_to_round_off():
     scene = wd.Scene(gravity=(0.0, 0.0, 0.0))
     scene.add_spheres([[0.0, 0.0, 0.0], [1.9e-3, 0.0, 0.0]], 1.0e-3, SOFT)
     sim = wd.Simulation(scene, precision="float64")
-    x = sim.state.positions.numpy()
+    x = sim.state.numpy("positions")
     overlap = 2.0e-3 - (x[1, 0] - x[0, 0])
     expected = 4.0 / 3.0 * pair_constants(SOFT, SOFT).youngs * np.sqrt(0.5e-3) * overlap**1.5
-    got = sim.state.forces.numpy()[1, 0]
+    got = sim.state.numpy("forces")[1, 0]
     assert abs(got / expected - 1.0) < 1e-13, f"F = {got!r} N, expected {expected!r} N, rel {got / expected - 1:.3g}"
 
 
@@ -278,7 +278,7 @@ def test_history_slot_is_zero_after_separation(sheared_runs):
     sim = r["large"]
     c = sim.contacts
     assert c.neighbor_count.numpy()[0] == 1 and c.neighbor_partner.numpy()[0] == 1
-    x = sim.state.positions.numpy()
+    x = sim.state.numpy("positions")
     assert np.linalg.norm(x[1] - x[0]) > 2 * R3
     assert np.all(c.contact_history.numpy()[0] == 0.0)
     if sim.model.features.rolling_history:
@@ -313,12 +313,12 @@ def test_skin_list_matches_every_step_rebuild():
         c = sim.contacts
         for _ in range(20):
             sim.step(100)
-            traj.append(sim.state.positions.numpy().copy())
+            traj.append(sim.state.numpy("positions").copy())
             count, partner = c.neighbor_count.numpy(), c.neighbor_partner.numpy()
             sprung = np.linalg.norm(c.contact_history.numpy(), axis=1) > 0
             touched.update((i, int(partner[i * c.capacity + k])) for i in range(len(count))
                            for k in range(count[i]) if sprung[i * c.capacity + k])
-        runs[skin] = (np.array(traj), sim.rebuilds, len(touched), sim.state.velocities.numpy())
+        runs[skin] = (np.array(traj), sim.rebuilds, len(touched), sim.state.numpy("velocities"))
     (xa, rb_a, touch_a, va), (xb, rb_b, _, vb) = runs[None], runs[0.0]
     assert rb_b == 2001  # skin 0: a rebuild at every step (plus the initial one)
     assert 2 < rb_a < 400  # the default skin: far fewer
@@ -326,3 +326,29 @@ def test_skin_list_matches_every_step_rebuild():
     domain = np.ptp(xa[0], axis=0).max()
     assert np.abs(xa - xb).max() < 1e-9 * domain
     assert np.abs(va - vb).max() < 1e-9 * np.abs(va).max()
+
+
+# --- 5. particles stored in cell order, reported in scene order --------------------------------------
+def test_particles_are_stored_in_cell_order_and_reported_in_scene_order():
+    """The simulation stores particles in the hash grid's cell order (sim.order[k] is the scene index
+    of internal particle k); state.numpy() and the results must not depend on the scene's order."""
+    scene = _pour_scene()
+    perm = np.random.default_rng(7).permutation(scene.num_spheres)
+    shuffled = scene.reordered(perm)
+    sims = [wd.Simulation(s, precision="float64") for s in (scene, shuffled)]
+    for s, sim in zip((scene, shuffled), sims):
+        order = sim.order
+        assert sorted(order.tolist()) == list(range(s.num_spheres))
+        assert np.array_equal(sim.state.positions.numpy(), s.positions[order])  # internal = cell order
+        assert np.array_equal(sim.state.numpy("positions"), s.positions)  # reported in scene order
+        cell = np.floor(sim.state.positions.numpy() / (2.0 * s.radii.max())).astype(int)
+        key = (cell[:, 2] * 10**4 + cell[:, 1]) * 10**4 + cell[:, 0]  # z slowest, x fastest, as the grid
+        assert np.all(np.diff(key) >= 0)
+    assert not np.array_equal(sims[1].order, np.arange(scene.num_spheres))
+    for sim in sims:
+        sim.step(500)
+    xa, xb = sims[0].state.numpy("positions"), sims[1].state.numpy("positions")[np.argsort(perm)]
+    va, vb = sims[0].state.numpy("velocities"), sims[1].state.numpy("velocities")[np.argsort(perm)]
+    assert np.abs(xa - xb).max() < 1e-9 * np.ptp(xa, axis=0).max()  # only the sum order differs
+    assert np.abs(va - vb).max() < 1e-9 * np.abs(va).max()
+    assert np.abs(va).max() > 0.1  # it moved

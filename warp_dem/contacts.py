@@ -44,7 +44,7 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
         status: wp.array(dtype=wp.int32),
     ):
         tid = wp.tid()
-        i = wp.hash_grid_point_id(grid, tid)
+        i = tid  # index order: the writes to i's slots stream through memory
         x = positions[i]
         ri = particle_radius[i]
         base = i * capacity
@@ -82,6 +82,35 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
     return build_neighbors
 
 
+@wp.kernel
+def _cell_order(grid: wp.uint64, order: wp.array(dtype=wp.int32)):
+    tid = wp.tid()
+    order[tid] = wp.hash_grid_point_id(grid, tid)
+
+
+def grid_dims(positions_np: np.ndarray, cell: float) -> tuple[int, int, int]:
+    """Hash-grid dimensions covering the points' extent, at most 128 per axis (a periodic hash, so
+    particles that later leave this box are still found; each CPU build clears every cell)."""
+    extent = positions_np.max(0) - positions_np.min(0) + cell
+    return tuple(int(d) for d in np.clip(np.ceil(extent / cell).astype(int), 1, 128))
+
+
+def spatial_order(positions_np: np.ndarray, cell: float, device) -> np.ndarray:
+    """Indices of the points (N,3) in the order a ``wp.HashGrid`` of cell width ``cell`` visits its
+    cells (stable within a cell). Particles stored in this order are neighbours in memory too: the
+    list build and the force pass then read nearby particles from cache instead of memory (at 10^6
+    spheres in scene order a rebuild costs 2x, in random order the force pass 4x)."""
+    n = len(positions_np)
+    if n < 2:
+        return np.arange(n)
+    grid = wp.HashGrid(*grid_dims(positions_np, cell), device=device, dtype=wp.float64)
+    points = wp.array(positions_np, dtype=wp.vec3d, device=device)
+    grid.build(points, cell)
+    order = wp.zeros(n, dtype=wp.int32, device=device)
+    wp.launch(_cell_order, dim=n, inputs=[grid.id], outputs=[order], device=device)
+    return order.numpy().astype(np.int64)
+
+
 class Contacts:
     """Neighbour slots and tangential histories (pairs and walls) of a model."""
 
@@ -103,15 +132,12 @@ class Contacts:
         p = max(model.num_planes, 1)
         self.wall_history = wp.zeros(n * p if f.friction else 1, dtype=f.vec3, device=dev)  # (N*P,) m, per sphere-plane
         self.wall_rolling = wp.zeros(n * p if f.rolling_history else 1, dtype=f.vec3, device=dev)  # (N*P,) N m
-        # Hash grid sized to the scene: a periodic hash, so particles leaving the box stay correct.
         self.cell = 2.0 * model.radius_max + self.skin
         self._kernel = make_build_kernel(f.scalar, f.friction, f.rolling_history)
         self.grid = None
 
     def size_grid(self, positions_np: np.ndarray) -> None:
-        extent = positions_np.max(0) - positions_np.min(0) + self.cell
-        dims = np.clip(np.ceil(extent / self.cell).astype(int), 1, 128)
-        self.grid = wp.HashGrid(int(dims[0]), int(dims[1]), int(dims[2]), device=self.model.device,
+        self.grid = wp.HashGrid(*grid_dims(positions_np, self.cell), device=self.model.device,
                                 dtype=self.model.features.scalar)
         self.grid.reserve(self.model.num_particles)
 

@@ -27,25 +27,27 @@ class SimulationError(RuntimeError):
     """A run stopped because it blew up or a fixed capacity overflowed."""
 
 
-def check(status: np.ndarray, capacity: int, dt: float, rayleigh_time: float, max_overlap: float) -> None:
+def check(status: np.ndarray, capacity: int, dt: float, rayleigh_time: float, max_overlap: float,
+          order: np.ndarray) -> None:
     """Raise ``SimulationError`` with a diagnostic if the status word reports a problem. Every flagged
     condition is listed (the first in time is not known per condition: the step is the first of any);
-    each names the highest-numbered particle that raised it."""
+    each names one particle that raised it (the highest internal index), by its scene index
+    ``order[k]``."""
     hint = (f"likely cause: dt={dt:.3g} s is too large for the contact stiffness (Rayleigh time "
             f"{rayleigh_time:.3g} s; dt/t_R={dt / rayleigh_time:.3g}) or impacts are faster than the "
             "time step resolves; lower dt")
     found = []
     if status[OVERLAP_PARTICLE]:
-        found.append(f"particle {status[OVERLAP_PARTICLE] - 1} overlaps a neighbour or wall by more than "
+        found.append(f"particle {order[status[OVERLAP_PARTICLE] - 1]} overlaps a neighbour or wall by more than "
                      f"{max_overlap:.3g} of the smaller radius")
     if status[WALL_PARTICLE]:
-        found.append(f"particle {status[WALL_PARTICLE] - 1} passed through a wall")
+        found.append(f"particle {order[status[WALL_PARTICLE] - 1]} passed through a wall")
     if status[NONFINITE_PARTICLE]:
-        found.append(f"particle {status[NONFINITE_PARTICLE] - 1} has a non-finite position or velocity")
+        found.append(f"particle {order[status[NONFINITE_PARTICLE] - 1]} has a non-finite position or velocity")
     if found:
         raise SimulationError(f"at step {int(status[ERROR_STEP])}: " + "; ".join(found) + f"; {hint}")
     if status[OVERFLOW_COUNT] > capacity:
-        raise SimulationError(f"neighbour capacity exceeded: particle {status[OVERFLOW_PARTICLE] - 1} has "
+        raise SimulationError(f"neighbour capacity exceeded: particle {order[status[OVERFLOW_PARTICLE] - 1]} has "
                               f"{status[OVERFLOW_COUNT]} candidate neighbours but max_neighbors={capacity}; "
                               f"raise Simulation(..., max_neighbors=) to at least {status[OVERFLOW_COUNT]}")
 

@@ -11,7 +11,7 @@ from .usd import UsdWriter
 
 def _frame(sim: Simulation):
     st = sim.state
-    return (st.positions.numpy(), st.orientations.numpy(), st.velocities.numpy(), st.angular_velocities.numpy())
+    return tuple(st.numpy(name) for name in ("positions", "orientations", "velocities", "angular_velocities"))
 
 
 def record(sim: Simulation, path, duration: float, fps: float = 60.0, progress: bool = False) -> dict:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -109,6 +110,14 @@ class Scene:
             self._material_id(material)
         self.planes.append(Plane(pt, nv / np.linalg.norm(nv), material))
         return len(self.planes) - 1
+
+    def reordered(self, order: np.ndarray) -> "Scene":
+        """A copy whose sphere k is this scene's sphere ``order[k]`` (same materials, planes, gravity)."""
+        return dataclasses.replace(self, positions=self.positions[order], radii=self.radii[order],
+                                   velocities=self.velocities[order],
+                                   angular_velocities=self.angular_velocities[order],
+                                   material_index=self.material_index[order], materials=list(self.materials),
+                                   planes=list(self.planes))
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned box around all spheres [m]."""

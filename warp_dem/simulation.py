@@ -13,7 +13,7 @@ import numpy as np
 import warp as wp
 
 from . import diagnostics as dg
-from .contacts import Contacts
+from .contacts import Contacts, spatial_order
 from .integrate import make_integrate_kernel
 from .model import Model
 from .physics.forces import make_force_kernel
@@ -89,6 +89,12 @@ class Simulation:
         wp.init()
         self.device = wp.get_device(device)
         self.scene = scene
+        r_max = float(scene.radii.max()) if scene.num_spheres else 0.0
+        self.skin = 0.2 * r_max if skin is None else float(skin)
+        # particles are stored in the hash grid's cell order (memory locality); order[k] is the scene
+        # index of internal particle k, and state.numpy() / error messages use the scene's numbering
+        self.order = spatial_order(scene.positions, 2.0 * r_max, self.device)  # the same for any skin
+        scene = self._scene = scene.reordered(self.order)
         self.model = Model(scene, precision, damping, self.device, rolling, integrator, specialize)
         auto_dt, self.rayleigh_time = automatic_dt(self.model, scene)
         self.dt = float(dt) if dt is not None else auto_dt
@@ -96,10 +102,9 @@ class Simulation:
         if accuracy is not None:
             self.dt, integrator, self.choice = accuracy_choice(self.model, scene, float(accuracy))
             self.model.features = dataclasses.replace(self.model.features, integrator=integrator)
-        self.state = State(self.model, scene)
+        self.state = State(self.model, scene, self.order)
         m, f = self.model, self.model.features
         ratio = m.radius_max / m.radius_min
-        self.skin = 0.2 * m.radius_max if skin is None else float(skin)
         if max_neighbors is None:
             max_neighbors = 12 if ratio < 1.05 else int(min(12 * np.ceil(ratio) ** 2, 256))
         self.contacts = Contacts(m, self.skin, max_neighbors)
@@ -217,9 +222,9 @@ class Simulation:
         status = self.status.numpy()
         if initial and (status[dg.OVERLAP_PARTICLE] or status[dg.WALL_PARTICLE]):
             who = max(status[dg.OVERLAP_PARTICLE], status[dg.WALL_PARTICLE]) - 1
-            raise ValueError(f"positions: sphere {who} starts overlapping a neighbour or wall by more than "
+            raise ValueError(f"positions: sphere {self.order[who]} starts overlapping a neighbour or wall by more than "
                              f"max_overlap={self.max_overlap} of its radius (or its centre is behind a wall)")
-        dg.check(status, self.contacts.capacity, self.dt, self.rayleigh_time, self.max_overlap)
+        dg.check(status, self.contacts.capacity, self.dt, self.rayleigh_time, self.max_overlap, self.order)
         if not initial:
             self._check_energy(block)
 
@@ -236,7 +241,7 @@ class Simulation:
         """Kinetic + gravitational energy can never exceed its initial value plus the initial elastic
         energy: walls are at rest and every other force conserves or dissipates. Returns that bound and
         an energy scale (initial kinetic + elastic + the potential energy of falling to the lowest sphere or floor)."""
-        m, sc = self.model, self.scene
+        m, sc = self.model, self._scene
         x = self.state.positions.numpy().astype(np.float64)
         i, j = self.contacts.touching_pairs(x)
         mi = sc.material_index
@@ -261,7 +266,7 @@ class Simulation:
             raise dg.SimulationError(
                 f"energy runaway: kinetic + gravitational energy exceeds its initial bound by {gain:.3g} of the "
                 f"scene's energy scale ({self._energy_scale:.3g} J) within steps {self.steps - block}-"
-                f"{self.steps}; fastest particle {int(np.argmax(v))} at {v.max():.3g} m/s; likely cause: dt="
+                f"{self.steps}; fastest particle {self.order[int(np.argmax(v))]} at {v.max():.3g} m/s; likely cause: dt="
                 f"{self.dt:.3g} s is too large (dt/t_R = {self.dt / self.rayleigh_time:.3g}); lower dt")
 
     # --- reporting -----------------------------------------------------------------------------

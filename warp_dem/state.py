@@ -12,10 +12,13 @@ from .scene import Scene
 class State:
     """Positions, velocities, spins and orientations, plus the force accumulators.
 
-    All arrays have length N and the model's precision (vec3 / quat of float32 or float64).
+    All arrays have length N and the model's precision (vec3 / quat of float32 or float64), in the
+    simulation's internal particle order: internal particle k is the scene's sphere ``order[k]``.
+    ``numpy(name)`` returns an array in the scene's order.
     """
 
-    def __init__(self, model: Model, scene: Scene):
+    def __init__(self, model: Model, scene: Scene, order: np.ndarray):
+        self.order = np.asarray(order)  # (N,) scene index of each internal particle
         f = model.features
         np_s = np.float64 if f.scalar == wp.float64 else np.float32
         n, dev = model.num_particles, model.device
@@ -31,3 +34,11 @@ class State:
         npred = n if f.predicted else 1
         self.velocities_predicted = wp.zeros(npred, dtype=f.vec3, device=dev)  # m/s
         self.angular_velocities_predicted = wp.zeros(npred, dtype=f.vec3, device=dev)  # rad/s
+
+    def numpy(self, name: str) -> np.ndarray:
+        """A NumPy copy of ``positions``, ``velocities``, ``angular_velocities``, ``orientations``,
+        ``forces`` or ``torques``, row k for the scene's sphere k."""
+        a = getattr(self, name).numpy()
+        out = np.empty_like(a)
+        out[self.order] = a
+        return out

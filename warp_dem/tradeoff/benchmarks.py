@@ -216,7 +216,7 @@ def total_energy(sim) -> float:
     m = sim.model
     x = sim.state.positions.numpy().astype(np.float64)
     i, j = sim.contacts.touching_pairs(x)
-    mi = sim.scene.material_index
+    mi = sim.model.particle_material.numpy()  # internal order, as x, i and j
     youngs = np.array([[p.youngs for p in row] for row in m.pairs])[mi[i], mi[j]]
     wall_youngs = np.array([[p.youngs for p in row] for row in m.wall_pairs]).reshape(m.num_materials, -1)[mi]
     planes = [(p.point, p.normal) for p in sim.scene.planes]
