@@ -36,7 +36,8 @@ def _cap_volume(r: np.ndarray, h: np.ndarray) -> np.ndarray:
 def bed_statistics(sim: Simulation, z_range=(4e-3, 8e-3), margin: float = 2.4e-3) -> dict:
     """Packing fraction and mean coordination number of the bed in the slab ``z_range`` [m], away from
     the side walls by ``margin`` [m]. Sphere volume is cut exactly by the slab's planes; the
-    coordination counts sphere-sphere contacts of the spheres whose centres lie in the region."""
+    coordination counts sphere-sphere contacts of the spheres whose centres lie in the region;
+    ``coordination_sem`` is its standard error over those spheres."""
     x = sim.state.positions.numpy().astype(np.float64)
     r = sim.model.radius_np
     lo, hi = x.min(0), x.max(0)
@@ -53,8 +54,19 @@ def bed_statistics(sim: Simulation, z_range=(4e-3, 8e-3), margin: float = 2.4e-3
     i, j = sim.contacts.touching_pairs(x)
     z_per = np.bincount(i, minlength=len(r)) + np.bincount(j, minlength=len(r))
     region = inside & (x[:, 2] >= z0) & (x[:, 2] <= z1)
-    return {"packing_fraction": phi, "coordination": float(z_per[region].mean()) if region.any() else float("nan"),
+    zr = z_per[region]
+    return {"packing_fraction": phi, "coordination": float(zr.mean()) if region.any() else float("nan"),
+            "coordination_sem": float(zr.std() / np.sqrt(len(zr))) if len(zr) > 1 else float("nan"),
             "region_particles": int(region.sum())}
+
+
+def bed_interior(sim: Simulation, margin: float = 4e-3) -> tuple[float, float]:
+    """The bed's interior heights [m]: from ``margin`` above the floor to ``margin`` below the surface
+    (the 99th percentile of the centre heights). Larger than the z 4-8 mm slab, so the sampling error
+    of its statistics is smaller (the pour is chaotic: round-off alone moves the slab's coordination
+    by about 1 %)."""
+    z = sim.state.positions.numpy()[:, 2].astype(np.float64)
+    return margin, max(float(np.percentile(z, 99.0)) - margin, 2.0 * margin)
 
 
 def _peak_rss_bytes() -> int:
@@ -116,6 +128,8 @@ def run_bench(particles: int, steps: int = POUR_STEPS, precision: str = "float32
         "specialized": sim_options.get("specialize", True),
     }
     out.update(bed_statistics(sim))
+    interior = bed_interior(sim)
+    out["interior"] = dict(bed_statistics(sim, z_range=interior), z_range=list(interior))
     if profile_steps:
         out["profile"] = profile(sim, profile_steps)
     return out
@@ -135,6 +149,10 @@ def format_bench(r: dict) -> str:
         f"  bed at z 4-8 mm         packing fraction {r['packing_fraction']:.4f}, coordination "
         f"{r['coordination']:.3f} ({r['region_particles']} spheres)",
     ]
+    if "interior" in r:
+        b = r["interior"]
+        lines.append(f"  bed interior z {1e3 * b['z_range'][0]:.0f}-{1e3 * b['z_range'][1]:.0f} mm  packing fraction "
+                     f"{b['packing_fraction']:.4f}, coordination {b['coordination']:.3f} +- {b['coordination_sem']:.3f} ({b['region_particles']} spheres)")
     for name, p in r.get("profile", {}).items():
         lines.append(f"  profile {name:<10} {p['calls']:6d} calls  {1e3 * p['seconds_per_call']:.4f} ms/call")
     return "\n".join(lines)
