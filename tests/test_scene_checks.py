@@ -114,6 +114,8 @@ def _scene(positions=((0.0, 0.0, 0.0),), radii=1e-3, **kw):
     return scene
 
 
+PAIR = ((0.0, 0.0, 0.0), (0.01, 0.0, 0.0))  # two spheres: the spatial sort would launch a kernel
+
 BAD = [  # (what is built, name that the message must contain)
     ("negative radius", lambda: _scene(radii=-1e-3), "radii"),
     ("zero radius", lambda: _scene(radii=0.0), "radii"),
@@ -135,14 +137,14 @@ BAD = [  # (what is built, name that the message must contain)
     ("zero wall normal", lambda: _scene().add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), "normal"),
     ("NaN wall point", lambda: _scene().add_plane((0.0, np.nan, 0.0), (0.0, 0.0, 1.0)), "point"),
     ("NaN gravity", lambda: wd.Scene(gravity=(0.0, 0.0, np.nan)), "gravity"),
-    ("dt 0", lambda: wd.Simulation(_scene(), dt=0.0), "dt"),
-    ("dt < 0", lambda: wd.Simulation(_scene(), dt=-1e-6), "dt"),
-    ("dt NaN", lambda: wd.Simulation(_scene(), dt=np.nan), "dt"),
-    ("precision float16", lambda: wd.Simulation(_scene(), precision="float16"), "precision"),
-    ("skin < 0", lambda: wd.Simulation(_scene(), skin=-1e-4), "skin"),
-    ("max_neighbors 0", lambda: wd.Simulation(_scene(), max_neighbors=0), "max_neighbors"),
-    ("max_overlap 0", lambda: wd.Simulation(_scene(), max_overlap=0.0), "max_overlap"),
-    ("damping 'foo'", lambda: wd.Simulation(_scene(), damping="foo"), "damping"),
+    ("dt 0", lambda: wd.Simulation(_scene(PAIR), dt=0.0), "dt"),
+    ("dt < 0", lambda: wd.Simulation(_scene(PAIR), dt=-1e-6), "dt"),
+    ("dt NaN", lambda: wd.Simulation(_scene(PAIR), dt=np.nan), "dt"),
+    ("precision float16", lambda: wd.Simulation(_scene(PAIR), precision="float16"), "precision"),
+    ("skin < 0", lambda: wd.Simulation(_scene(PAIR), skin=-1e-4), "skin"),
+    ("max_neighbors 0", lambda: wd.Simulation(_scene(PAIR), max_neighbors=0), "max_neighbors"),
+    ("max_overlap 0", lambda: wd.Simulation(_scene(PAIR), max_overlap=0.0), "max_overlap"),
+    ("damping 'foo'", lambda: wd.Simulation(_scene(PAIR), damping="foo"), "damping"),
     ("empty scene", lambda: wd.Simulation(wd.Scene()), "spheres"),
 ]
 

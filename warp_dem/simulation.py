@@ -26,9 +26,10 @@ INTEGRATORS = ("verlet", "euler", "verlet_predicted")
 
 
 def _check_options(dt, skin, max_neighbors, max_overlap, check_every, energy_tolerance, rolling, damping,
-                   integrator, accuracy, damping_reference_speed) -> None:
+                   integrator, accuracy, damping_reference_speed, precision) -> None:
     """Reject bad options with the parameter, its value and the allowed range, before any kernel runs."""
     choices = [("integrator", integrator, (None,) + INTEGRATORS), ("rolling", rolling, ("cdt", "epsd2")),
+               ("precision", precision, ("float32", "float64")),
                ("damping", damping, ("restitution", "viscous"))]
     for name, val, allowed in choices:
         if val not in allowed:
@@ -73,6 +74,9 @@ class Simulation:
     skin: neighbour-list skin [m] (default 0.2 x the largest radius); max_neighbors: slots per particle
         (default 12 for equal spheres, more for polydisperse); max_overlap: stop when an overlap exceeds
         this fraction of the smaller radius; check_every: steps between host-side checks.
+
+    Particles are stored in the hash grid's cell order, sorted once here: internal particle k is the
+    scene's sphere ``order[k]``. ``state.numpy(name)`` and every message use the scene's numbering.
     """
 
     def __init__(self, scene: Scene, dt: float | None = None, device: str = "cpu", precision: str = "float32",
@@ -84,7 +88,7 @@ class Simulation:
         _check_options(dt=dt, skin=skin, max_neighbors=max_neighbors, max_overlap=max_overlap,
                        check_every=check_every, energy_tolerance=energy_tolerance, rolling=rolling,
                        damping=damping, integrator=integrator, accuracy=accuracy,
-                       damping_reference_speed=damping_reference_speed)
+                       damping_reference_speed=damping_reference_speed, precision=precision)
         integrator = integrator or "verlet"
         wp.init()
         self.device = wp.get_device(device)
