@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import warp_dem as wd
+from warp_dem.contacts import grid_dims
 from warp_dem.materials import pair_constants
 
 #: a soft glass-like material: E kept low so the automatic time step is affordable on a CPU
@@ -174,6 +175,7 @@ def test_overflow_at_construction_names_max_neighbors_and_a_sufficient_value():
     assert need == 20
     assert "particle 0" in str(err.value)
     sim = wd.Simulation(scene, precision="float64", skin=0.5e-3, max_neighbors=need)  # and it is enough
+    assert sim.order[0] == 0  # the big sphere is stored first (cell order), so it owns all 20 pairs
     assert sim.contacts.neighbor_count.numpy()[0] == 20
 
 
@@ -181,7 +183,7 @@ def test_overflow_during_a_run_is_reported_at_the_next_check():
     # the shell starts outside the list's reach and closes in: the overflow appears at a rebuild
     scene = _crowded_scene(shell=8.0e-3, inward_speed=1.0)
     sim = wd.Simulation(scene, precision="float64", skin=0.5e-3, max_neighbors=8, check_every=50)
-    assert sim.contacts.neighbor_count.numpy()[0] == 0
+    assert sim.order[0] == 0 and sim.contacts.neighbor_count.numpy()[0] == 0
     steps_to_reach = int((8.0e-3 - 4.4e-3) / 1.0 / sim.dt) + 1
     with pytest.raises(wd.SimulationError) as err:
         sim.step(steps_to_reach + 100)
@@ -333,6 +335,7 @@ def test_particles_are_stored_in_cell_order_and_reported_in_scene_order():
     """The simulation stores particles in the hash grid's cell order (sim.order[k] is the scene index
     of internal particle k); state.numpy() and the results must not depend on the scene's order."""
     scene = _pour_scene()
+    scene.positions = scene.positions + (0.0137, -0.0291, 0.0)  # negative cells: the hash wraps
     perm = np.random.default_rng(7).permutation(scene.num_spheres)
     shuffled = scene.reordered(perm)
     sims = [wd.Simulation(s, precision="float64") for s in (scene, shuffled)]
@@ -341,8 +344,10 @@ def test_particles_are_stored_in_cell_order_and_reported_in_scene_order():
         assert sorted(order.tolist()) == list(range(s.num_spheres))
         assert np.array_equal(sim.state.positions.numpy(), s.positions[order])  # internal = cell order
         assert np.array_equal(sim.state.numpy("positions"), s.positions)  # reported in scene order
-        cell = np.floor(sim.state.positions.numpy() / (2.0 * s.radii.max())).astype(int)
-        key = (cell[:, 2] * 10**4 + cell[:, 1]) * 10**4 + cell[:, 0]  # z slowest, x fastest, as the grid
+        width = 2.0 * s.radii.max()
+        dims = np.array(grid_dims(s.positions, width))
+        cell = np.floor(sim.state.positions.numpy() / width).astype(int) % dims  # the grid's periodic hash
+        key = (cell[:, 2] * dims[1] + cell[:, 1]) * dims[0] + cell[:, 0]  # z slowest, x fastest
         assert np.all(np.diff(key) >= 0)
     assert not np.array_equal(sims[1].order, np.arange(scene.num_spheres))
     for sim in sims:

@@ -57,7 +57,7 @@ def test_cluster_conserves_momentum_and_angular_momentum():
     p0, p_scale, l0, l_scale = momenta()
     touching = _touching_pairs(sim)
     collisions, spin_change = len(touching), 0.0
-    w0 = sim.state.numpy("angular_velocities").copy()  # numpy() of a CPU array is a view
+    w0 = sim.state.numpy("angular_velocities")
     for _ in range(30):
         sim.step(100)
         now = _touching_pairs(sim)
