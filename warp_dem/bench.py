@@ -37,7 +37,8 @@ def bed_statistics(sim: Simulation, z_range=(4e-3, 8e-3), margin: float = 2.4e-3
     """Packing fraction and mean coordination number of the bed in the slab ``z_range`` [m], away from
     the side walls by ``margin`` [m]. Sphere volume is cut exactly by the slab's planes; the
     coordination counts sphere-sphere contacts of the spheres whose centres lie in the region;
-    ``coordination_sem`` is its standard error over those spheres."""
+    ``coordination_sem`` is its standard error treating those spheres as independent (a lower bound:
+    each contact counts for two spheres)."""
     x = sim.state.positions.numpy().astype(np.float64)
     r = sim.model.radius_np
     lo, hi = x.min(0), x.max(0)

@@ -97,7 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--profile", type=int, nargs="?", const=200, default=0, metavar="STEPS",
                    help="also time each kernel over STEPS eager steps after the timed run [200]")
     b.add_argument("--skin", type=float, default=None,
-                   help="neighbour-list skin [m]; 0 rebuilds the list every step [0.2 x radius]")
+                   help="neighbour-list skin [m]; 0 rebuilds the list every step [0.4 x radius]")
     b.add_argument("--no-graph", action="store_true", help="launch kernels one by one instead of a captured graph")
     b.add_argument("--scene", choices=["pour", "gas", "cluster"], default="pour",
                    help="pour: the benchmark; gas: elastic frictionless spheres in a closed box, no gravity; "

@@ -5,8 +5,8 @@ Each pair (i, j), i < j, is owned by the lower index i and stored in i's fixed s
 ``neighbor_partner[i*K + k]`` with its spring ``contact_history[i*K + k]``, so that every pair is
 computed once (Lee & Gardner: "once on each pair"). The list holds all j > i within
 R_i + R_j + skin and is rebuilt only when some particle has moved more than skin/2 since the last
-build (checked on the device); a rebuild carries each surviving pair's spring over by scanning
-i's old slots. A slot whose pair is not touching has zero history, so a pair that separates
+build (checked on the device); a rebuild, in place, keeps each surviving pair in i's slots with
+its spring and appends the new ones. A slot whose pair is not touching has zero history, so a pair that separates
 starts afresh. More than K candidates is an overflow that is reported, never silently dropped.
 """
 
@@ -32,50 +32,55 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
         radius_max: scalar,  # m
         skin: scalar,  # m
         capacity: int,  # K, slots per particle
-        old_count: wp.array(dtype=wp.int32),  # (N,)
-        old_partner: wp.array(dtype=wp.int32),  # (N*K,)
-        old_history: wp.array(dtype=vec3),  # (N*K,) m
-        old_rolling: wp.array(dtype=vec3),  # (N*K,) N m, rolling spring (length 1 when unused)
-        new_count: wp.array(dtype=wp.int32),
-        new_partner: wp.array(dtype=wp.int32),
-        new_history: wp.array(dtype=vec3),
-        new_rolling: wp.array(dtype=vec3),
+        neighbor_count: wp.array(dtype=wp.int32),  # (N,) updated in place
+        neighbor_partner: wp.array(dtype=wp.int32),  # (N*K,)
+        contact_history: wp.array(dtype=vec3),  # (N*K,) m, tangential springs
+        contact_rolling: wp.array(dtype=vec3),  # (N*K,) N m, rolling springs (length 1 when unused)
         position_at_build: wp.array(dtype=vec3),  # (N,) m
         status: wp.array(dtype=wp.int32),
     ):
-        tid = wp.tid()
-        i = tid  # index order: the writes to i's slots stream through memory
+        # In place: thread i reads and writes only i's own slots. The old pairs still within reach are
+        # kept first (compacted, springs and all); the grid query then appends the new ones. The
+        # result is exactly the set of j > i within reach: a kept pair passes the same test in both.
+        i = wp.tid()
         x = positions[i]
         ri = particle_radius[i]
         base = i * capacity
-        n_old = wp.min(old_count[i], capacity)
-        n = int(0)
+        kept = int(0)
+        for k in range(wp.min(neighbor_count[i], capacity)):
+            j = neighbor_partner[base + k]
+            reach = ri + particle_radius[j] + skin
+            if wp.length_sq(positions[j] - x) < reach * reach:
+                neighbor_partner[base + kept] = j
+                if wp.static(history):
+                    contact_history[base + kept] = contact_history[base + k]
+                if wp.static(rolling_history):
+                    contact_rolling[base + kept] = contact_rolling[base + k]
+                kept += 1
+        n = kept
+        zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
         for j in wp.hash_grid_query(grid, x, ri + radius_max + skin):
             if j > i:
                 reach = ri + particle_radius[j] + skin
                 if wp.length_sq(positions[j] - x) < reach * reach:
-                    if n < capacity:
-                        new_partner[base + n] = j
-                        if wp.static(history or rolling_history):
-                            h = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
-                            hr = h
-                            for k in range(n_old):
-                                if old_partner[base + k] == j:
-                                    if wp.static(history):
-                                        h = old_history[base + k]
-                                    if wp.static(rolling_history):
-                                        hr = old_rolling[base + k]
+                    listed = bool(False)
+                    for k in range(kept):
+                        if neighbor_partner[base + k] == j:
+                            listed = True
+                    if not listed:
+                        if n < capacity:
+                            neighbor_partner[base + n] = j
                             if wp.static(history):
-                                new_history[base + n] = h
+                                contact_history[base + n] = zero
                             if wp.static(rolling_history):
-                                new_rolling[base + n] = hr
-                    n += 1
-        new_count[i] = n
+                                contact_rolling[base + n] = zero
+                        n += 1
+        neighbor_count[i] = n
         position_at_build[i] = x
         if n > capacity:
             wp.atomic_max(status, dg.OVERFLOW_COUNT, n)
             wp.atomic_max(status, dg.OVERFLOW_PARTICLE, i + 1)
-        if tid == 0:
+        if i == 0:
             status[dg.REBUILD] = 0
             status[dg.REBUILDS] = status[dg.REBUILDS] + 1
 
@@ -122,12 +127,8 @@ class Contacts:
         self.neighbor_partner = wp.zeros(n * k, dtype=wp.int32, device=dev)  # (N*K,) partner index j
         nh = n * k if f.friction else 1  # frictionless scenes keep no tangential history
         self.contact_history = wp.zeros(nh, dtype=f.vec3, device=dev)  # (N*K,) m, tangential spring
-        self._count = wp.zeros_like(self.neighbor_count)  # scratch of the same shapes for the rebuild
-        self._partner = wp.zeros_like(self.neighbor_partner)
-        self._history = wp.zeros_like(self.contact_history)
         nr = n * k if f.rolling_history else 1
         self.contact_rolling = wp.zeros(nr, dtype=f.vec3, device=dev)  # (N*K,) N m, rolling spring (epsd2)
-        self._rolling = wp.zeros_like(self.contact_rolling)
         self.position_at_build = wp.zeros(n, dtype=f.vec3, device=dev)  # (N,) m
         p = max(model.num_planes, 1)
         self.wall_history = wp.zeros(n * p if f.friction else 1, dtype=f.vec3, device=dev)  # (N*P,) m, per sphere-plane
@@ -142,21 +143,14 @@ class Contacts:
         self.grid.reserve(self.model.num_particles)
 
     def rebuild(self, positions: wp.array, status: wp.array) -> None:
-        """Rebuild the list at the current positions, carrying the springs over (no allocation)."""
+        """Rebuild the list at the current positions, in place, carrying the springs over (no allocation)."""
         m = self.model
         self.grid.build(positions, self.cell)
         wp.launch(self._kernel, dim=m.num_particles, device=m.device,
                   inputs=[self.grid.id, positions, m.particle_radius, m.features.scalar(m.radius_max),
-                          m.features.scalar(self.skin), self.capacity,
-                          self.neighbor_count, self.neighbor_partner, self.contact_history, self.contact_rolling],
-                  outputs=[self._count, self._partner, self._history, self._rolling, self.position_at_build,
-                           status])
-        wp.copy(self.neighbor_count, self._count)
-        wp.copy(self.neighbor_partner, self._partner)
-        if m.features.friction:
-            wp.copy(self.contact_history, self._history)
-        if m.features.rolling_history:
-            wp.copy(self.contact_rolling, self._rolling)
+                          m.features.scalar(self.skin), self.capacity],
+                  outputs=[self.neighbor_count, self.neighbor_partner, self.contact_history, self.contact_rolling,
+                           self.position_at_build, status])
 
     def touching_pairs(self, positions_np: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Host-side (i, j) index arrays of the listed pairs that overlap at ``positions_np`` (N,3),
@@ -171,7 +165,6 @@ class Contacts:
         return i[touching], j[touching]
 
     def memory_bytes(self) -> int:
-        arrays = [self.neighbor_count, self.neighbor_partner, self.contact_history, self._count,
-                  self._partner, self._history, self.position_at_build, self.wall_history,
-                  self.contact_rolling, self._rolling, self.wall_rolling]
+        arrays = [self.neighbor_count, self.neighbor_partner, self.contact_history, self.position_at_build,
+                  self.wall_history, self.contact_rolling, self.wall_rolling]
         return sum(a.capacity for a in arrays)

@@ -71,8 +71,8 @@ class Simulation:
     damping: "restitution" (Tsuji form, e independent of impact speed) or "viscous" (the seed
         paper's constant coefficient, tuned to give e at ``damping_reference_speed``, default the
         fastest expected impact speed).
-    skin: neighbour-list skin [m] (default 0.2 x the largest radius); max_neighbors: slots per particle
-        (default 12 for equal spheres, more for polydisperse); max_overlap: stop when an overlap exceeds
+    skin: neighbour-list skin [m] (default 0.4 x the largest radius); max_neighbors: slots per particle
+        (default 16 for equal spheres, more for polydisperse); max_overlap: stop when an overlap exceeds
         this fraction of the smaller radius; check_every: steps between host-side checks.
 
     Particles are stored in the hash grid's cell order, sorted once here: internal particle k is the
@@ -94,7 +94,7 @@ class Simulation:
         self.device = wp.get_device(device)
         self.scene = scene
         r_max = float(scene.radii.max()) if scene.num_spheres else 0.0
-        self.skin = 0.2 * r_max if skin is None else float(skin)
+        self.skin = 0.4 * r_max if skin is None else float(skin)
         # particles are stored in the hash grid's cell order (memory locality); order[k] is the scene
         # index of internal particle k, and state.numpy() / error messages use the scene's numbering
         self.order = spatial_order(scene.positions, 2.0 * r_max, self.device)  # the same for any skin
@@ -110,7 +110,7 @@ class Simulation:
         m, f = self.model, self.model.features
         ratio = m.radius_max / m.radius_min
         if max_neighbors is None:
-            max_neighbors = 12 if ratio < 1.05 else int(min(12 * np.ceil(ratio) ** 2, 256))
+            max_neighbors = 16 if ratio < 1.05 else int(min(16 * np.ceil(ratio) ** 2, 256))
         self.contacts = Contacts(m, self.skin, max_neighbors)
         self.contacts.size_grid(scene.positions)
         self.max_overlap = float(max_overlap)
