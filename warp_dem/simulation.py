@@ -241,10 +241,8 @@ class Simulation:
                           st.angular_velocities], outputs=[self._energy])
         return float(self._energy.numpy()[0])
 
-    def _energy_budget(self) -> tuple[float, float]:
-        """Kinetic + gravitational energy can never exceed its initial value plus the initial elastic
-        energy: walls are at rest and every other force conserves or dissipates. Returns that bound and
-        an energy scale (initial kinetic + elastic + the potential energy of falling to the lowest sphere or floor)."""
+    def elastic_energy(self) -> float:
+        """Hertz elastic energy [J] of every touching pair and sphere-wall contact, on the host in float64."""
         m, sc = self.model, self._scene
         x = self.state.positions.numpy().astype(np.float64)
         i, j = self.contacts.touching_pairs(x)
@@ -253,7 +251,15 @@ class Simulation:
         wall_youngs = (np.array([[p.youngs for p in row] for row in m.wall_pairs]).reshape(m.num_materials, -1)[mi]
                        if m.num_planes else np.zeros((m.num_particles, 0)))
         planes = [(p.point, p.normal) for p in sc.planes]
-        w0 = dg.elastic_energy(x, m.radius_np, np.stack([i, j], 1), youngs, planes, wall_youngs)
+        return dg.elastic_energy(x, m.radius_np, np.stack([i, j], 1), youngs, planes, wall_youngs)
+
+    def _energy_budget(self) -> tuple[float, float]:
+        """Kinetic + gravitational energy can never exceed its initial value plus the initial elastic
+        energy: walls are at rest and every other force conserves or dissipates. Returns that bound and
+        an energy scale (initial kinetic + elastic + the potential energy of falling to the lowest sphere or floor)."""
+        m, sc = self.model, self._scene
+        x = self.state.positions.numpy().astype(np.float64)
+        w0 = self.elastic_energy()
         e0 = self.mechanical_energy()
         g = np.linalg.norm(sc.gravity)
         fall = float(np.sum(m.mass_np * g * fall_heights(sc)))

@@ -213,15 +213,7 @@ def gas_scene(lattice, speed: float, seed: int = 2024) -> wd.Scene:
 def total_energy(sim) -> float:
     """Kinetic plus Hertz elastic energy W_n = 8/15 E* sqrt(R*) delta^(5/2) of every touching pair and
     sphere-wall contact [J], on the host, in float64."""
-    m = sim.model
-    x = sim.state.positions.numpy().astype(np.float64)
-    i, j = sim.contacts.touching_pairs(x)
-    mi = sim.model.particle_material.numpy()  # internal order, as x, i and j
-    youngs = np.array([[p.youngs for p in row] for row in m.pairs])[mi[i], mi[j]]
-    wall_youngs = np.array([[p.youngs for p in row] for row in m.wall_pairs]).reshape(m.num_materials, -1)[mi]
-    planes = [(p.point, p.normal) for p in sim.scene.planes]
-    w = dg.elastic_energy(x, m.radius_np, np.stack([i, j], 1), youngs, planes, wall_youngs)
-    return sim.kinetic_energy() + w
+    return sim.kinetic_energy() + sim.elastic_energy()
 
 
 def _gas(spec: RunSpec) -> dict:

@@ -49,6 +49,17 @@ def _legend(ax, plt):
 LINES = {"verlet": ("-", 2.4), "verlet_predicted": ("-", 1.2), "euler": ("--", 1.0)}  # identical curves stay visible
 
 
+def _finish_figure(plt, fig, axes, used, title, path) -> None:
+    """The legend in the first free panel, the rest blanked, the title, and the file written."""
+    _legend(axes[used], plt)
+    for ax in axes[used + 1:]:
+        ax.axis("off")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def _style(m, line=True):
     filled = m.neighbours == "skin"
     c = COLORS[m.integrator]
@@ -120,13 +131,8 @@ def error_vs_cost(rows, path) -> None:
         _finish(ax, rows, b)
         ax.set(title=SHORT[b], xlabel="CPU s per simulated s (cost)", ylabel="error")
         ax.legend(loc="best", fontsize=8)
-    _legend(axes[len(bench)], plt)
-    for ax in axes[len(bench) + 1:]:
-        ax.axis("off")
-    fig.suptitle("Error against cost per method (failed runs left out); black: Pareto front")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish_figure(plt, fig, axes, len(bench), "Error against cost per method (failed runs left out); "
+                   "black: Pareto front", path)
 
 
 def error_vs_dt(rows, path) -> None:
@@ -153,13 +159,8 @@ def error_vs_dt(rows, path) -> None:
         ax.set(title=SHORT[b], xlabel="dt / t_R", ylabel="error")
         if failed or b == "packing":
             ax.legend(loc="lower right", fontsize=8)
-    _legend(axes[len(bench)], plt)
-    for ax in axes[len(bench) + 1:]:
-        ax.axis("off")
-    fig.suptitle("Error against dt/t_R per method; red: failure region (darker: more methods failed)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish_figure(plt, fig, axes, len(bench), "Error against dt/t_R per method; red: failure region "
+                   "(darker: more methods failed)", path)
 
 
 def cost_bars(rows, path, benchmark="packing", dt_target=0.2) -> bool:
