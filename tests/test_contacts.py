@@ -357,3 +357,33 @@ def test_particles_are_stored_in_cell_order_and_reported_in_scene_order():
     assert np.abs(xa - xb).max() < 1e-9 * np.ptp(xa, axis=0).max()  # only the sum order differs
     assert np.abs(va - vb).max() < 1e-9 * np.abs(va).max()
     assert np.abs(va).max() > 0.1  # it moved
+
+
+@pytest.mark.parametrize("case", ["shifted", "flat"])
+def test_list_walk_is_complete_outside_the_grid_box_and_on_a_flat_grid(case):
+    """The cell walk alone (the old list emptied) finds every j > i within reach when the particles
+    have left the box the grid was sized for (rows wrap around the periodic hash) and when an axis
+    has a single cell (a row may not visit a cell twice)."""
+    rng = np.random.default_rng(7)
+    pos, rad = _packing(rng, 400, 1.0e-3, 2.0, np.zeros(3), 0.02)
+    sim = _static_sim(pos, rad, "float64")
+    c = sim.contacts
+    x = sim.state.positions.numpy()
+    if case == "shifted":
+        x = x + np.array([0.3717, -0.2093, 0.1151])  # far outside the sized box, not a whole period
+    else:
+        x[:, 2] = 0.0  # one layer: the grid sized for it has a single cell in z
+        c.size_grid(x)
+        assert c.dims[2] == 1
+    sim.state.positions.assign(x)
+    c.neighbor_count.zero_()
+    c.rebuild(sim.state.positions, sim.status)
+    r = sim.model.particle_radius.numpy()
+    i, j, d, rsum = _all_pairs(x, r)
+    reach = rsum + sim.skin
+    near = np.abs(d - reach) < 1e-12 * reach
+    ambiguous = {(int(a), int(b)) for a, b in zip(i[near], j[near])}
+    expected = {(int(a), int(b)) for a, b in zip(i[d < reach], j[d < reach])}
+    assert len(expected) > 400
+    assert _half_list(sim) - ambiguous == expected - ambiguous
+    assert sim.status.numpy()[wd.diagnostics.GRID_ORDER] == 0

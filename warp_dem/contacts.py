@@ -20,13 +20,104 @@ from . import diagnostics as dg
 from .model import Model
 
 
+@wp.func
+def _cell_coord(v: float):
+    # as Warp's hash_grid_cell_coord on the CPU: floor, saturated to the int range (NaN -> 0)
+    c = wp.floor(v)
+    if c >= 2147483648.0:
+        return 2147483646
+    if c >= -2147483648.0:
+        return int(c)
+    if c < -2147483648.0:
+        return -2147483648
+    return 0
+
+
+@wp.func
+def _cell_coord(v: wp.float64):
+    c = wp.floor(v)
+    if c >= wp.float64(2147483646.0):
+        return 2147483646
+    if c >= wp.float64(-2147483648.0):
+        return int(c)
+    if c < wp.float64(-2147483648.0):
+        return -2147483648
+    return 0
+
+
+@wp.func
+def _wrap(c: int, dim: int):
+    m = c % dim
+    if m < 0:
+        m += dim
+    return m
+
+
+@functools.cache
+def make_cell_kernel(scalar):
+    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
+
+    @wp.kernel(module="unique")
+    def sort_by_cell(
+        grid: wp.uint64,
+        positions: wp.array(dtype=vec3),  # (N,) m
+        cell_width_inv: scalar,  # 1/m, the grid's own
+        dim_x: int,
+        dim_y: int,
+        dim_z: int,
+        cell_position: wp.array(dtype=vec3),  # (N,) m, positions in the grid's sorted order
+        cell_particle: wp.array(dtype=wp.int32),  # (N,) particle at each sorted position
+        cell_first: wp.array(dtype=wp.int32),  # (C+1,) first sorted position of each hash cell (C: end)
+        status: wp.array(dtype=wp.int32),
+    ):
+        # The grid sorts its points by hash cell (Warp's hashgrid.h: cell = (z*dim_y + y)*dim_x + x of the
+        # wrapped cell coordinates). Thread k stores sorted point k and marks where the cells between
+        # its predecessor's and its own begin: disjoint writes, so any launch order gives the same array.
+        k = wp.tid()
+        j = wp.hash_grid_point_id(grid, k)
+        x = positions[j]
+        cell_position[k] = x
+        cell_particle[k] = j
+        c = _cell_index(x, cell_width_inv, dim_x, dim_y, dim_z)
+        prev = int(-1)
+        if k > 0:
+            prev = _cell_index(positions[wp.hash_grid_point_id(grid, k - 1)], cell_width_inv, dim_x, dim_y, dim_z)
+        if c < prev:  # this code's cell index is not the grid's: stop rather than miss neighbours
+            status[dg.GRID_ORDER] = 1
+        for cell in range(prev + 1, c + 1):
+            cell_first[cell] = k
+        if k == cell_position.shape[0] - 1:
+            for cell in range(c + 1, cell_first.shape[0]):
+                cell_first[cell] = k + 1
+
+    return sort_by_cell
+
+
+@wp.func
+def _cell_index(x: wp.vec3, inv: float, dim_x: int, dim_y: int, dim_z: int):
+    return ((_wrap(_cell_coord(x[2] * inv), dim_z) * dim_y + _wrap(_cell_coord(x[1] * inv), dim_y)) * dim_x
+            + _wrap(_cell_coord(x[0] * inv), dim_x))
+
+
+@wp.func
+def _cell_index(x: wp.vec3d, inv: wp.float64, dim_x: int, dim_y: int, dim_z: int):
+    return ((_wrap(_cell_coord(x[2] * inv), dim_z) * dim_y + _wrap(_cell_coord(x[1] * inv), dim_y)) * dim_x
+            + _wrap(_cell_coord(x[0] * inv), dim_x))
+
+
 @functools.cache
 def make_build_kernel(scalar, history: bool = True, rolling_history: bool = False):
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
 
     @wp.kernel(module="unique")
     def build_neighbors(
-        grid: wp.uint64,
+        cell_position: wp.array(dtype=vec3),  # (N,) m, in the grid's sorted order
+        cell_particle: wp.array(dtype=wp.int32),  # (N,)
+        cell_first: wp.array(dtype=wp.int32),  # (C+1,)
+        cell_width_inv: scalar,  # 1/m
+        dim_x: int,
+        dim_y: int,
+        dim_z: int,
         positions: wp.array(dtype=vec3),  # (N,) m
         particle_radius: wp.array(dtype=scalar),  # (N,) m
         radius_max: scalar,  # m
@@ -40,7 +131,7 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
         status: wp.array(dtype=wp.int32),
     ):
         # In place: thread i reads and writes only i's own slots. The old pairs still within reach are
-        # kept first (compacted, springs and all); the grid query then appends the new ones. The
+        # kept first (compacted, springs and all); the cell walk then appends the new ones. The
         # result is exactly the set of j > i within reach: a kept pair passes the same test in both.
         i = wp.tid()
         x = positions[i]
@@ -59,22 +150,44 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
                 kept += 1
         n = kept
         zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
-        for j in wp.hash_grid_query(grid, x, ri + radius_max + skin):
-            if j > i:
-                reach = ri + particle_radius[j] + skin
-                if wp.length_sq(positions[j] - x) < reach * reach:
-                    listed = bool(False)
-                    for k in range(kept):
-                        if neighbor_partner[base + k] == j:
-                            listed = True
-                    if not listed:
-                        if n < capacity:
-                            neighbor_partner[base + n] = j
-                            if wp.static(history):
-                                contact_history[base + n] = zero
-                            if wp.static(rolling_history):
-                                contact_rolling[base + n] = zero
-                        n += 1
+        # the cells that wp.hash_grid_query visits one by one (the box x +- r, at most one period of the
+        # hash per axis), walked as rows along x: a row's cells are consecutive in the sorted order, so
+        # it is one range of points (two where it wraps), with no per-cell lookup and wrap
+        r = ri + radius_max + skin
+        x0 = _cell_coord((x[0] - r) * cell_width_inv)
+        nx = wp.min(_cell_coord((x[0] + r) * cell_width_inv) - x0, dim_x - 1) + 1
+        y0 = _cell_coord((x[1] - r) * cell_width_inv)
+        ny = wp.min(_cell_coord((x[1] + r) * cell_width_inv) - y0, dim_y - 1) + 1
+        z0 = _cell_coord((x[2] - r) * cell_width_inv)
+        nz = wp.min(_cell_coord((x[2] + r) * cell_width_inv) - z0, dim_z - 1) + 1
+        cx = _wrap(x0, dim_x)
+        for dz in range(nz):
+            for dy in range(ny):
+                row = (_wrap(z0 + dz, dim_z) * dim_y + _wrap(y0 + dy, dim_y)) * dim_x
+                for part in range(2):  # [cx, cx + nx) clipped to the row, then the wrapped rest
+                    lo = row + cx
+                    hi = row + wp.min(cx + nx, dim_x)
+                    if part == 1:
+                        lo = row
+                        hi = row + wp.max(cx + nx - dim_x, 0)
+                    for s in range(cell_first[lo], cell_first[hi]):
+                        j = cell_particle[s]
+                        if j > i:
+                            dist_sq = wp.length_sq(cell_position[s] - x)
+                            reach = ri + particle_radius[j] + skin
+                            if dist_sq < reach * reach:
+                                listed = bool(False)
+                                for k in range(kept):
+                                    if neighbor_partner[base + k] == j:
+                                        listed = True
+                                if not listed:
+                                    if n < capacity:
+                                        neighbor_partner[base + n] = j
+                                        if wp.static(history):
+                                            contact_history[base + n] = zero
+                                        if wp.static(rolling_history):
+                                            contact_rolling[base + n] = zero
+                                    n += 1
         neighbor_count[i] = n
         position_at_build[i] = x
         if n > capacity:
@@ -134,21 +247,34 @@ class Contacts:
         self.wall_history = wp.zeros(n * p if f.friction else 1, dtype=f.vec3, device=dev)  # (N*P,) m, per sphere-plane
         self.wall_rolling = wp.zeros(n * p if f.rolling_history else 1, dtype=f.vec3, device=dev)  # (N*P,) N m
         self.cell = 2.0 * model.radius_max + self.skin
+        self._sort_kernel = make_cell_kernel(f.scalar)
         self._kernel = make_build_kernel(f.scalar, f.friction, f.rolling_history)
-        self.grid = None
+        self.cell_position = wp.zeros(n, dtype=f.vec3, device=dev)  # (N,) m, positions in the grid's cell order
+        self.cell_particle = wp.zeros(n, dtype=wp.int32, device=dev)  # (N,) particle index at each sorted position
+        self.grid = self.cell_first = None
 
     def size_grid(self, positions_np: np.ndarray) -> None:
-        self.grid = wp.HashGrid(*grid_dims(positions_np, self.cell), device=self.model.device,
-                                dtype=self.model.features.scalar)
-        self.grid.reserve(self.model.num_particles)
+        m = self.model
+        self.dims = grid_dims(positions_np, self.cell)
+        self.grid = wp.HashGrid(*self.dims, device=m.device, dtype=m.features.scalar)
+        self.grid.reserve(m.num_particles)
+        # (C+1,) first sorted position of each of the C hash cells; entry C is N
+        self.cell_first = wp.zeros(int(np.prod(self.dims)) + 1, dtype=wp.int32, device=m.device)
+        # the grid's own 1/cell (Warp computes it in the grid's precision), so both bucket alike
+        np_s = np.float64 if m.features.scalar == wp.float64 else np.float32
+        self.cell_width_inv = m.features.scalar(np_s(1.0) / np_s(self.cell))
 
     def rebuild(self, positions: wp.array, status: wp.array) -> None:
         """Rebuild the list at the current positions, in place, carrying the springs over (no allocation)."""
         m = self.model
+        s = m.features.scalar
         self.grid.build(positions, self.cell)
+        cells = [self.cell_width_inv, *self.dims]
+        wp.launch(self._sort_kernel, dim=m.num_particles, device=m.device, inputs=[self.grid.id, positions, *cells],
+                  outputs=[self.cell_position, self.cell_particle, self.cell_first, status])
         wp.launch(self._kernel, dim=m.num_particles, device=m.device,
-                  inputs=[self.grid.id, positions, m.particle_radius, m.features.scalar(m.radius_max),
-                          m.features.scalar(self.skin), self.capacity],
+                  inputs=[self.cell_position, self.cell_particle, self.cell_first, *cells, positions,
+                          m.particle_radius, s(m.radius_max), s(self.skin), self.capacity],
                   outputs=[self.neighbor_count, self.neighbor_partner, self.contact_history, self.contact_rolling,
                            self.position_at_build, status])
 
@@ -166,5 +292,6 @@ class Contacts:
 
     def memory_bytes(self) -> int:
         arrays = [self.neighbor_count, self.neighbor_partner, self.contact_history, self.position_at_build,
-                  self.wall_history, self.contact_rolling, self.wall_rolling]
+                  self.wall_history, self.contact_rolling, self.wall_rolling, self.cell_position,
+                  self.cell_particle, self.cell_first]
         return sum(a.capacity for a in arrays)

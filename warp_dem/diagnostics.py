@@ -19,7 +19,8 @@ OVERLAP_PARTICLE = 5  # 1 + a particle whose overlap exceeds the allowed fractio
 WALL_PARTICLE = 6  # 1 + a particle whose centre went through a wall
 ERROR_STEP = 7  # step counter when the first error was recorded (NO_STEP while none)
 STEP = 8  # steps taken (a device counter, written by one thread)
-SIZE = 9
+GRID_ORDER = 9  # 1: the hash grid's sorted order disagrees with contacts' cell index (neighbours could be missed)
+SIZE = 10
 NO_STEP = 2**31 - 1
 
 
@@ -46,6 +47,10 @@ def check(status: np.ndarray, capacity: int, dt: float, rayleigh_time: float, ma
         found.append(f"particle {order[status[NONFINITE_PARTICLE] - 1]} has a non-finite position or velocity")
     if found:
         raise SimulationError(f"at step {int(status[ERROR_STEP])}: " + "; ".join(found) + f"; {hint}")
+    if status[GRID_ORDER]:
+        raise SimulationError("internal error: the wp.HashGrid sorted its points in an order that "
+                              "warp_dem.contacts' cell index does not reproduce (has Warp's cell hash changed?); "
+                              "the neighbour lists may miss pairs")
     if status[OVERFLOW_COUNT] > capacity:
         raise SimulationError(f"neighbour capacity exceeded: particle {order[status[OVERFLOW_PARTICLE] - 1]} has "
                               f"{status[OVERFLOW_COUNT]} candidate neighbours but max_neighbors={capacity}; "
