@@ -387,3 +387,44 @@ def test_list_walk_is_complete_outside_the_grid_box_and_on_a_flat_grid(case):
     assert len(expected) > 400
     assert _half_list(sim) - ambiguous == expected - ambiguous
     assert sim.status.numpy()[wd.diagnostics.GRID_ORDER] == 0
+
+
+def _wall_slide(extra_planes, rolling_friction):
+    """A spinning sphere sliding on the floor under gravity, with ``extra_planes`` far planes (never
+    touched) added first, so that the floor is plane ``extra_planes``."""
+    scene = wd.Scene(gravity=(0.0, 0.0, -9.81))
+    mat = _sticky(rolling_friction)
+    for k in range(extra_planes):
+        scene.add_plane((0.0, 0.0, -1.0 - k), (0.0, 0.0, 1.0), mat)
+    floor = scene.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), mat)
+    scene.add_spheres([[0.0, 0.0, R3 - 1e-7]], R3, mat, velocities=[[0.02, 0.01, 0.0]],
+                      angular_velocities=[[4.0, 0.0, 2.0]])
+    # the test lifts the sphere off by hand: the energy budget would (rightly) call that a runaway
+    return wd.Simulation(scene, dt=2e-5, damping_reference_speed=0.1, precision="float64", check_every=5,
+                         energy_tolerance=1e6), floor
+
+
+@pytest.mark.parametrize("rolling_friction", [0.0, 0.2], ids=["tangential", "tangential+rolling"])
+def test_wall_history_is_cleared_after_separation_for_any_plane_index(rolling_friction):
+    """The force pass reads a plane's spring only while the sphere's touching bit is set (planes
+    0-31) or always (plane 32 on): both paths load the spring in contact and clear it when the sphere
+    is lifted off, with the same trajectory."""
+    runs = {}
+    for extra in (0, 33):
+        sim, floor = _wall_slide(extra, rolling_friction)
+        c = sim.contacts
+        sim.step(40)
+        assert np.linalg.norm(c.wall_history.numpy()[floor]) > 1e-9  # sliding: the spring is loaded
+        if sim.model.features.rolling_history:
+            assert np.linalg.norm(c.wall_rolling.numpy()[floor]) > 0
+        if floor < 32:
+            assert c.wall_touching.numpy()[0] == 1 << floor
+        x = sim.state.positions.numpy()
+        runs[extra] = x.copy()
+        x[0, 2] = 3.0 * R3  # lifted off mid-contact: the spring must not survive to the next touch
+        sim.state.positions.assign(x)
+        sim.step(1)
+        assert np.all(c.wall_history.numpy()[floor] == 0.0)
+        assert np.all(c.wall_rolling.numpy()[floor if sim.model.features.rolling_history else 0] == 0.0)
+        assert c.wall_touching.numpy()[0] == 0
+    assert np.abs(runs[0] - runs[33]).max() < 1e-15

@@ -246,6 +246,9 @@ class Contacts:
         p = max(model.num_planes, 1)
         self.wall_history = wp.zeros(n * p if f.friction else 1, dtype=f.vec3, device=dev)  # (N*P,) m, per sphere-plane
         self.wall_rolling = wp.zeros(n * p if f.rolling_history else 1, dtype=f.vec3, device=dev)  # (N*P,) N m
+        # (N,) bit p set while sphere i touches plane p (p < 32): the planes whose history may need clearing
+        self.wall_touching = wp.zeros(n if f.walls and (f.friction or f.rolling_history) else 1, dtype=wp.int32,
+                                      device=dev)
         self.cell = 2.0 * model.radius_max + self.skin
         self._sort_kernel = make_cell_kernel(f.scalar)
         self._kernel = make_build_kernel(f.scalar, f.friction, f.rolling_history)
@@ -292,6 +295,6 @@ class Contacts:
 
     def memory_bytes(self) -> int:
         arrays = [self.neighbor_count, self.neighbor_partner, self.contact_history, self.position_at_build,
-                  self.wall_history, self.contact_rolling, self.wall_rolling, self.cell_position,
+                  self.wall_history, self.contact_rolling, self.wall_rolling, self.wall_touching, self.cell_position,
                   self.cell_particle, self.cell_first]
         return sum(a.capacity for a in arrays)

@@ -132,7 +132,7 @@ class Simulation:
                             s(v_ref), s(self.dt), s(self.max_overlap), st.positions, st.velocities,
                             st.angular_velocities, st.velocities_predicted, st.angular_velocities_predicted,
                             c.neighbor_count, c.neighbor_partner, c.capacity,
-                            c.contact_history, c.wall_history, c.contact_rolling, c.wall_rolling,
+                            c.contact_history, c.wall_history, c.contact_rolling, c.wall_rolling, c.wall_touching,
                             st.forces, st.torques, self.status]
         half_skin_sq = s((0.5 * self.skin) ** 2)
 

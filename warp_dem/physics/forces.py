@@ -53,6 +53,7 @@ def make_force_kernel(features: Features):
         wall_history: wp.array(dtype=vec3),  # (N*P,) m, updated in place
         contact_rolling: wp.array(dtype=vec3),  # (N*K,) N m, rolling springs (length 1 when unused)
         wall_rolling: wp.array(dtype=vec3),  # (N*P,) N m
+        wall_touching: wp.array(dtype=wp.int32),  # (N,) bit p: touching plane p at the last pass (p < 32)
         forces: wp.array(dtype=vec3),  # (N,) N, accumulated
         torques: wp.array(dtype=vec3),  # (N,) N m, accumulated
         status: wp.array(dtype=wp.int32),
@@ -137,16 +138,26 @@ def make_force_kernel(features: Features):
                 t_i = t_i + m_r
                 wp.atomic_sub(torques, j, m_r)
         if wp.static(walls):
+            # a plane's history is read only where it may need clearing (the sphere touched it at the
+            # last pass), not for every plane of every sphere on every step
+            was = int(0)
+            now = int(0)
+            if wp.static(friction or spring):
+                was = wall_touching[i]
             for p in range(num_planes):
                 h = i * num_planes + p
                 if ri <= wp.dot(x - plane_point[p], plane_normal[p]):  # not touching plane p
-                    if wp.static(friction):
-                        if wp.length_sq(wall_history[h]) > zero:
-                            wall_history[h] = xi_zero
-                    if wp.static(spring):
-                        if wp.length_sq(wall_rolling[h]) > zero:
-                            wall_rolling[h] = xi_zero
+                    if wp.static(friction or spring):
+                        if p >= 32 or ((was >> wp.min(p, 31)) & 1) != 0:
+                            if wp.static(friction):
+                                if wp.length_sq(wall_history[h]) > zero:
+                                    wall_history[h] = xi_zero
+                            if wp.static(spring):
+                                if wp.length_sq(wall_rolling[h]) > zero:
+                                    wall_rolling[h] = xi_zero
                     continue
+                if p < 32:
+                    now = now | (1 << p)
                 cw = wall_constants[particle_material[i] * num_planes + p]
                 xw_old = xi_zero
                 if wp.static(friction):
@@ -172,6 +183,9 @@ def make_force_kernel(features: Features):
                     if wp.static(spring):
                         wall_rolling[h] = m_hist
                     t_i = t_i + m_r
+        if wp.static(walls and (friction or spring)):
+            if now != was:
+                wall_touching[i] = now
         wp.atomic_add(forces, i, f_i)
         if wp.static(friction or rolling):
             wp.atomic_add(torques, i, t_i)
