@@ -428,3 +428,13 @@ def test_wall_history_is_cleared_after_separation_for_any_plane_index(rolling_fr
         assert np.all(c.wall_rolling.numpy()[floor if sim.model.features.rolling_history else 0] == 0.0)
         assert c.wall_touching.numpy()[0] == 0
     assert np.abs(runs[0] - runs[33]).max() < 1e-15
+
+
+def test_grid_order_mismatch_is_an_error_not_missed_neighbours():
+    """If Warp's grid ever sorted by another cell index than contacts' own, the check stops the run."""
+    status = np.zeros(wd.diagnostics.SIZE, dtype=np.int32)
+    status[wd.diagnostics.ERROR_STEP] = wd.diagnostics.NO_STEP
+    wd.diagnostics.check(status, 16, 1e-5, 1e-4, 0.25, np.arange(4))  # a clean status passes
+    status[wd.diagnostics.GRID_ORDER] = 1
+    with pytest.raises(wd.diagnostics.SimulationError, match="HashGrid sorted its points"):
+        wd.diagnostics.check(status, 16, 1e-5, 1e-4, 0.25, np.arange(4))

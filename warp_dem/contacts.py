@@ -1,4 +1,4 @@
-"""Persistent contacts: a half neighbour list with a skin, built from ``wp.HashGrid``, and the
+"""Persistent contacts: a half neighbour list with a skin, found with a ``wp.HashGrid``, and the
 tangential history that lives in its slots.
 
 Each pair (i, j), i < j, is owned by the lower index i and stored in i's fixed slots
@@ -8,6 +8,12 @@ R_i + R_j + skin and is rebuilt only when some particle has moved more than skin
 build (checked on the device); a rebuild, in place, keeps each surviving pair in i's slots with
 its spring and appends the new ones. A slot whose pair is not touching has zero history, so a pair that separates
 starts afresh. More than K candidates is an overflow that is reported, never silently dropped.
+
+A rebuild: the grid sorts the particles by hash cell; ``sort_by_cell`` copies them in that order and
+marks where each cell begins; ``build_neighbors`` then scans, around each particle, the nine rows of
+three cells that ``wp.hash_grid_query`` would visit cell by cell. A row's cells are consecutive in
+the sorted order, so a row is one range of points: 9 lookups instead of 27, and no per-cell
+wrap-around arithmetic (docs/performance.md compares it with the grid's own query).
 """
 
 
