@@ -5,6 +5,7 @@ import re
 
 import numpy as np
 import pytest
+import warp as wp
 
 import warp_dem as wd
 from warp_dem.contacts import grid_dims
@@ -427,14 +428,44 @@ def test_wall_history_is_cleared_after_separation_for_any_plane_index(rolling_fr
         assert np.all(c.wall_history.numpy()[floor] == 0.0)
         assert np.all(c.wall_rolling.numpy()[floor if sim.model.features.rolling_history else 0] == 0.0)
         assert c.wall_touching.numpy()[0] == 0
-    assert np.abs(runs[0] - runs[33]).max() < 1e-15
+    assert np.array_equal(runs[0], runs[33])  # the same arithmetic: the bits decide nothing physical
 
 
 def test_grid_order_mismatch_is_an_error_not_missed_neighbours():
-    """If Warp's grid ever sorted by another cell index than contacts' own, the check stops the run."""
-    status = np.zeros(wd.diagnostics.SIZE, dtype=np.int32)
-    status[wd.diagnostics.ERROR_STEP] = wd.diagnostics.NO_STEP
-    wd.diagnostics.check(status, 16, 1e-5, 1e-4, 0.25, np.arange(4))  # a clean status passes
-    status[wd.diagnostics.GRID_ORDER] = 1
+    """If the grid bucketed by another cell index than contacts' own (here: the cell width this code
+    believes in is off by 30 %), the sort kernel flags it and the check stops the run."""
+    rng = np.random.default_rng(3)
+    pos, rad = _packing(rng, 300, 1.0e-3, 1.0, np.zeros(3), 0.02)
+    sim = _static_sim(pos, rad, "float64")
+    c = sim.contacts
+    assert sim.status.numpy()[wd.diagnostics.GRID_ORDER] == 0  # the real index: no flag
+    c.cell_width_inv = wp.float64(1.3 / c.cell)
+    c.rebuild(sim.state.positions, sim.status)
+    status = sim.status.numpy()
+    assert status[wd.diagnostics.GRID_ORDER] == 1
     with pytest.raises(wd.diagnostics.SimulationError, match="HashGrid sorted its points"):
-        wd.diagnostics.check(status, 16, 1e-5, 1e-4, 0.25, np.arange(4))
+        wd.diagnostics.check(status, c.capacity, sim.dt, sim.rayleigh_time, sim.max_overlap, sim.order)
+
+
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_cell_coordinate_is_warps_floor_with_saturation(precision):
+    """contacts' cell coordinate against a NumPy reference of Warp's CPU rule (hashgrid.h): floor,
+    saturated to [-2^31, 2^31 - 2], NaN to 0."""
+    from warp_dem.contacts import _cell_coord
+    np_s, wp_s = (np.float32, wp.float32) if precision == "float32" else (np.float64, wp.float64)
+
+    @wp.kernel(module="unique")
+    def coords(v: wp.array(dtype=wp_s), out: wp.array(dtype=wp.int32)):
+        i = wp.tid()
+        out[i] = _cell_coord(v[i])
+
+    v = np.array([0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.999, -3.001, 1.0e5 + 0.25, -7.0e6 - 0.5, 2147483520.0,
+                  -2147483648.0, 2147483647.0, 3.0e9, -3.0e9, 1e30, -1e30, np.inf, -np.inf, np.nan], dtype=np_s)
+    out = wp.zeros(len(v), dtype=wp.int32)
+    wp.launch(coords, dim=len(v), inputs=[wp.array(v, dtype=wp_s)], outputs=[out])
+    with np.errstate(invalid="ignore"):
+        f = np.floor(v.astype(np.float64))
+        ref = np.where(f >= 2147483646.0, 2147483646, np.where(f >= -2147483648.0, np.nan_to_num(f, nan=0.0),
+                                                                 -2147483648))
+    ref = np.where(np.isnan(v), 0, ref).astype(np.int64)
+    assert out.numpy().tolist() == ref.tolist()

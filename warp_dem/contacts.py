@@ -18,6 +18,7 @@ wrap-around arithmetic (docs/performance.md compares it with the grid's own quer
 
 
 import functools
+from typing import Any
 
 import numpy as np
 import warp as wp
@@ -27,21 +28,10 @@ from .model import Model
 
 
 @wp.func
-def _cell_coord(v: float):
-    # as Warp's hash_grid_cell_coord on the CPU: floor, saturated to the int range (NaN -> 0)
-    c = wp.floor(v)
-    if c >= 2147483648.0:
-        return 2147483646
-    if c >= -2147483648.0:
-        return int(c)
-    if c < -2147483648.0:
-        return -2147483648
-    return 0
-
-
-@wp.func
-def _cell_coord(v: wp.float64):
-    c = wp.floor(v)
+def _cell_coord(v: Any):
+    # as Warp's hash_grid_cell_coord on the CPU: floor, saturated to the int range, NaN -> 0 (compared
+    # in float64, which holds every float32 and gives Warp's float32 and float64 results alike)
+    c = wp.float64(wp.floor(v))
     if c >= wp.float64(2147483646.0):
         return 2147483646
     if c >= wp.float64(-2147483648.0):
@@ -88,7 +78,9 @@ def make_cell_kernel(scalar):
         prev = int(-1)
         if k > 0:
             prev = _cell_index(positions[wp.hash_grid_point_id(grid, k - 1)], cell_width_inv, dim_x, dim_y, dim_z)
-        if c < prev:  # this code's cell index is not the grid's: stop rather than miss neighbours
+        # the walk below is exact whenever the sorted order never decreases in this code's cell index;
+        # if it does, the grid bucketed differently (a change in Warp): stop rather than miss pairs
+        if c < prev:
             status[dg.GRID_ORDER] = 1
         for cell in range(prev + 1, c + 1):
             cell_first[cell] = k
@@ -100,13 +92,7 @@ def make_cell_kernel(scalar):
 
 
 @wp.func
-def _cell_index(x: wp.vec3, inv: float, dim_x: int, dim_y: int, dim_z: int):
-    return ((_wrap(_cell_coord(x[2] * inv), dim_z) * dim_y + _wrap(_cell_coord(x[1] * inv), dim_y)) * dim_x
-            + _wrap(_cell_coord(x[0] * inv), dim_x))
-
-
-@wp.func
-def _cell_index(x: wp.vec3d, inv: wp.float64, dim_x: int, dim_y: int, dim_z: int):
+def _cell_index(x: Any, inv: Any, dim_x: int, dim_y: int, dim_z: int):
     return ((_wrap(_cell_coord(x[2] * inv), dim_z) * dim_y + _wrap(_cell_coord(x[1] * inv), dim_y)) * dim_x
             + _wrap(_cell_coord(x[0] * inv), dim_x))
 
