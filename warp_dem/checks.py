@@ -1,0 +1,119 @@
+"""Input checks shared by every public entry point.
+
+Each raises ``TypeError`` (wrong kind of value) or ``ValueError`` (right kind, out of range) with a
+message that names the parameter, the value given and what is allowed, before any kernel runs.
+Bools are not numbers here and integers must be integers: ``radii=True``, ``max_neighbors=1.5`` or
+``use_graph='no'`` would otherwise be accepted as something else.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import numpy as np
+
+
+def _show(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def real(name: str, value, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
+         hi_open: bool = False, allowed: str | None = None) -> float:
+    """A finite real number (not a bool, str, complex or None) within [lo, hi] (or open ends)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{name}={_show(value)} must be a real number, not {type(value).__name__}")
+    v = float(value)
+    below = lo is not None and (v <= lo if lo_open else v < lo)
+    above = hi is not None and (v >= hi if hi_open else v > hi)
+    if not math.isfinite(v) or below or above:
+        if allowed is None:
+            parts = []
+            if lo is not None:
+                parts.append(f"{'>' if lo_open else '>='} {lo:g}")
+            if hi is not None:
+                parts.append(f"{'<' if hi_open else '<='} {hi:g}")
+            allowed = " and ".join(parts) if parts else "finite"
+        raise ValueError(f"{name}={_show(value)} is out of range; allowed: {allowed}")
+    return v
+
+
+def integer(name: str, value, lo: int | None = None, hi: int | None = None, allowed: str | None = None) -> int:
+    """An integer (Python or NumPy; not a bool, not a float such as 1.5 or 2.0) within [lo, hi]."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{name}={_show(value)} must be an integer, not {type(value).__name__}")
+    v = int(value)
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        if allowed is None:
+            allowed = " and ".join(p for p in ((f">= {lo}" if lo is not None else ""),
+                                               (f"<= {hi}" if hi is not None else "")) if p)
+        raise ValueError(f"{name}={_show(value)} is out of range; allowed: {allowed}")
+    return v
+
+
+def flag(name: str, value) -> bool:
+    """A bool (Python or NumPy), never a string such as 'no' that would read as True."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name}={_show(value)} must be True or False, not {type(value).__name__}")
+    return bool(value)
+
+
+def choice(name: str, value, allowed) -> str:
+    """One of ``allowed`` (compared by equality; unhashable values are rejected, not raised on)."""
+    try:
+        ok = any(type(value) is type(a) and value == a for a in allowed)
+    except Exception:  # noqa: BLE001 - an object whose == raises is simply not allowed
+        ok = False
+    if not ok:
+        raise ValueError(f"{name}={_show(value)} is not allowed; allowed: {', '.join(map(repr, allowed))}")
+    return value
+
+
+def real_array(name: str, value, shape: tuple | None = None) -> np.ndarray:
+    """A float64 copy of a real, finite array. Bool, complex, string and object arrays are rejected
+    (NumPy would turn True into 1.0 and drop imaginary parts with only a warning)."""
+    if isinstance(value, (str, bytes)) or value is None:
+        raise TypeError(f"{name}={_show(value)} must be an array of real numbers, not {type(value).__name__}")
+    try:
+        a = np.asarray(value)
+    except Exception as e:  # ragged nested lists and the like
+        raise ValueError(f"{name}: could not be read as an array of numbers ({e})") from None
+    if a.dtype.kind not in "iuf":
+        what = {"b": "bools", "c": "complex numbers", "U": "strings", "S": "strings", "O": "objects"}
+        raise TypeError(f"{name} must hold real numbers, got {what.get(a.dtype.kind, a.dtype.name)} "
+                        f"(dtype {a.dtype})")
+    a = a.astype(np.float64)
+    if shape is not None and a.shape != tuple(shape):
+        raise ValueError(f"{name} must have shape {tuple(shape)}, got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        k = np.argwhere(~np.isfinite(a))[0]
+        where = "[" + ", ".join(str(int(x)) for x in k) + "]" if a.ndim else ""
+        raise ValueError(f"{name}{where}={a[tuple(k)]} is not finite")
+    return a
+
+
+def vec3(name: str, value, nonzero: bool = False) -> np.ndarray:
+    """Three finite real numbers [m, m/s, ...]; ``nonzero``: of non-zero length."""
+    v = real_array(name, value)
+    if v.shape != (3,):
+        raise ValueError(f"{name}={_show(value)} must be 3 numbers, got shape {v.shape}")
+    if nonzero and not np.linalg.norm(v) > 0.0:
+        raise ValueError(f"{name}={v.tolist()} must have non-zero length")
+    return v
+
+
+def device(name: str, value):
+    """A Warp device that exists on this machine ("cpu", "cuda:0", ...), as ``wp.Device``."""
+    import warp as wp
+
+    if not isinstance(value, (str, wp.context.Device)):
+        raise TypeError(f"{name}={_show(value)} must be a device name such as 'cpu' or 'cuda:0', "
+                        f"not {type(value).__name__}")
+    wp.init()
+    available = [str(d) for d in wp.get_devices()]
+    try:
+        return wp.get_device(value)
+    except (ValueError, RuntimeError):
+        raise ValueError(f"{name}={_show(value)} is not a device on this machine; available: "
+                         f"{', '.join(available)}") from None
