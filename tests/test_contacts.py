@@ -378,7 +378,7 @@ def test_list_walk_is_complete_outside_the_grid_box_and_on_a_flat_grid(case):
         assert c.dims[2] == 1
     sim.state.positions.assign(x)
     c.neighbor_count.zero_()
-    c.rebuild(sim.state.positions, sim.status)
+    c.rebuild(sim.state.positions, sim.state.velocities, sim.status)
     r = sim.model.particle_radius.numpy()
     i, j, d, rsum = _all_pairs(x, r)
     reach = rsum + sim.skin
@@ -440,7 +440,7 @@ def test_grid_order_mismatch_is_an_error_not_missed_neighbours():
     c = sim.contacts
     assert sim.status.numpy()[wd.diagnostics.GRID_ORDER] == 0  # the real index: no flag
     c.cell_width_inv = wp.float64(1.3 / c.cell)
-    c.rebuild(sim.state.positions, sim.status)
+    c.rebuild(sim.state.positions, sim.state.velocities, sim.status)
     status = sim.status.numpy()
     assert status[wd.diagnostics.GRID_ORDER] == 1
     with pytest.raises(wd.diagnostics.SimulationError, match="HashGrid sorted its points"):

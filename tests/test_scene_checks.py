@@ -164,11 +164,14 @@ def test_bad_input_raises_value_error_naming_the_parameter(no_kernels, what, bui
         build()
 
 
-def test_bad_step_counts_raise_value_error():
+def test_bad_step_counts_raise_naming_steps():
     sim = wd.Simulation(_scene(), precision="float64")
-    for steps in (-1, 1.5):
-        with pytest.raises(ValueError, match="steps"):
+    with pytest.raises(ValueError, match="steps"):
+        sim.step(-1)
+    for steps in (1.5, 2.0, True, "3", None):  # integers must be integers: not a float, a bool or a string
+        with pytest.raises(TypeError, match="steps"):
             sim.step(steps)
+    assert sim.steps == 0
 
 
 def test_material_accepts_numpy_scalars():

@@ -15,7 +15,7 @@ from warp_dem.tradeoff import COLUMNS, TOLERANCES, charts, plan, read_csv, repor
 from warp_dem.tradeoff.benchmarks import _method, failure_kind
 from warp_dem.tradeoff.sweep import CLASSES, references_from_rows
 
-DETECTOR_KINDS = ("non-finite", "overlap", "wall", "energy runaway")
+DETECTOR_KINDS = ("non-finite", "overlap", "wall", "energy runaway", "tunnelling")
 
 
 @pytest.fixture(scope="module")
@@ -48,8 +48,12 @@ def test_quick_writes_files_and_schema(quick):
         assert r["classification"] in CLASSES, r
         assert r["integrator"] in plan.INTEGRATORS and r["precision"] in plan.PRECISIONS
         assert r["damping"] in plan.DAMPINGS and r["neighbours"] in plan.NEIGHBOURS
-        assert r["dt_s"] > 0 and r["dt_over_tR"] > 0 and r["steps"] >= 1
-        assert r["particle_steps_per_s"] > 0 and r["wall_s_per_sim_s"] > 0
+        assert r["dt_s"] > 0 and r["dt_over_tR"] > 0
+        if r["classification"] == "failed" and r["steps"] == 0:  # stopped when built (tunnelling at t = 0)
+            assert "tunnelling" in r["reason"], r
+        else:
+            assert r["steps"] >= 1
+            assert r["particle_steps_per_s"] > 0 and r["wall_s_per_sim_s"] > 0
         base = r["benchmark"].removesuffix("_reference")
         assert r["tolerance"] == TOLERANCES[base][0] and r["error_kind"] == TOLERANCES[base][1]
         if r["classification"] in ("ok", "inaccurate"):
@@ -114,7 +118,10 @@ def test_failure_kinds_from_messages():
              "particle 3 overlaps a neighbour by more than 0.25 of the smaller radius at step 2": "overlap",
              "particle 1 passed through a wall at step 4; likely cause": "wall",
              "energy runaway: kinetic + gravitational energy exceeds its initial bound": "energy runaway",
-             "neighbour capacity exceeded: particle 0 has 20 candidate": "neighbour overflow"}
+             "neighbour capacity exceeded: particle 0 has 20 candidate": "neighbour overflow",
+             "at step 0: particles 1 and 2 approach each other by more than 0.25 of the smaller radius in one step":
+                 "tunnelling",
+             "at step 3: particle 4 moves more than its own radius in one step": "tunnelling"}
     for msg, kind in cases.items():
         assert failure_kind(wd.SimulationError(msg)) == kind
     assert failure_kind(RuntimeError("contact did not end within 10 steps")) == "contact did not end"

@@ -107,7 +107,7 @@ def device(name: str, value):
     """A Warp device that exists on this machine ("cpu", "cuda:0", ...), as ``wp.Device``."""
     import warp as wp
 
-    if not isinstance(value, (str, wp.context.Device)):
+    if not isinstance(value, (str, wp.Device)):
         raise TypeError(f"{name}={_show(value)} must be a device name such as 'cpu' or 'cuda:0', "
                         f"not {type(value).__name__}")
     wp.init()

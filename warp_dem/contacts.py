@@ -111,9 +111,11 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
         dim_y: int,
         dim_z: int,
         positions: wp.array(dtype=vec3),  # (N,) m
+        velocities: wp.array(dtype=vec3),  # (N,) m/s
         particle_radius: wp.array(dtype=scalar),  # (N,) m
         radius_max: scalar,  # m
         skin: scalar,  # m
+        closing_rate: scalar,  # max_overlap / dt [1/s]: a pair may close max_overlap x the smaller radius per step
         capacity: int,  # K, slots per particle
         neighbor_count: wp.array(dtype=wp.int32),  # (N,) updated in place
         neighbor_partner: wp.array(dtype=wp.int32),  # (N*K,)
@@ -182,6 +184,18 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
                                     n += 1
         neighbor_count[i] = n
         position_at_build[i] = x
+        # tunnelling: a pair that closes more than max_overlap of the smaller radius in one step can
+        # pass through itself between two steps unseen, or start its contact far too deep. A sphere
+        # that moves over half the skin per step forces a rebuild every step, so the fast ones are
+        # checked here at every step, against every partner within reach + skin.
+        v = velocities[i]
+        for k in range(wp.min(n, capacity)):
+            j = neighbor_partner[base + k]
+            limit = closing_rate * wp.min(ri, particle_radius[j])  # m/s
+            if wp.length_sq(velocities[j] - v) > limit * limit:
+                if wp.atomic_max(status, dg.TUNNEL_PARTICLE, i + 1) < i + 1:
+                    status[dg.TUNNEL_PARTNER] = j + 1  # diagnostic only: on a GPU a race may pair it wrongly
+                wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
         if n > capacity:
             wp.atomic_max(status, dg.OVERFLOW_COUNT, n)
             wp.atomic_max(status, dg.OVERFLOW_PARTICLE, i + 1)
@@ -224,9 +238,10 @@ def spatial_order(positions_np: np.ndarray, cell: float, device) -> np.ndarray:
 class Contacts:
     """Neighbour slots and tangential histories (pairs and walls) of a model."""
 
-    def __init__(self, model: Model, skin: float, capacity: int):
+    def __init__(self, model: Model, skin: float, capacity: int, dt: float, max_overlap: float):
         f, n, dev = model.features, model.num_particles, model.device
         self.model, self.capacity, self.skin = model, int(capacity), float(skin)
+        self.closing_rate = float(max_overlap) / float(dt)  # 1/s, see build_neighbors
         k = self.capacity
         self.neighbor_count = wp.zeros(n, dtype=wp.int32, device=dev)  # (N,) candidates of i (j > i)
         self.neighbor_partner = wp.zeros(n * k, dtype=wp.int32, device=dev)  # (N*K,) partner index j
@@ -259,7 +274,7 @@ class Contacts:
         np_s = np.float64 if m.features.scalar == wp.float64 else np.float32
         self.cell_width_inv = m.features.scalar(np_s(1.0) / np_s(self.cell))
 
-    def rebuild(self, positions: wp.array, status: wp.array) -> None:
+    def rebuild(self, positions: wp.array, velocities: wp.array, status: wp.array) -> None:
         """Rebuild the list at the current positions, in place, carrying the springs over (no allocation)."""
         m = self.model
         s = m.features.scalar
@@ -268,8 +283,8 @@ class Contacts:
         wp.launch(self._sort_kernel, dim=m.num_particles, device=m.device, inputs=[self.grid.id, positions, *cells],
                   outputs=[self.cell_position, self.cell_particle, self.cell_first, status])
         wp.launch(self._kernel, dim=m.num_particles, device=m.device,
-                  inputs=[self.cell_position, self.cell_particle, self.cell_first, *cells, positions,
-                          m.particle_radius, s(m.radius_max), s(self.skin), self.capacity],
+                  inputs=[self.cell_position, self.cell_particle, self.cell_first, *cells, positions, velocities,
+                          m.particle_radius, s(m.radius_max), s(self.skin), s(self.closing_rate), self.capacity],
                   outputs=[self.neighbor_count, self.neighbor_partner, self.contact_history, self.contact_rolling,
                            self.position_at_build, status])
 

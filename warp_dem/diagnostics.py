@@ -20,41 +20,93 @@ WALL_PARTICLE = 6  # 1 + a particle whose centre went through a wall
 ERROR_STEP = 7  # step counter when the first error was recorded (NO_STEP while none)
 STEP = 8  # steps taken (a device counter, written by one thread)
 GRID_ORDER = 9  # 1: the hash grid's sorted order disagrees with contacts' cell index (neighbours could be missed)
-SIZE = 10
+TUNNEL_PARTICLE = 10  # 1 + a particle that closes on a listed partner too fast for the step to resolve
+TUNNEL_PARTNER = 11  # 1 + that partner
+STRIDE_PARTICLE = 12  # 1 + a particle that moves more than its own radius in one step
+SIZE = 13
 NO_STEP = 2**31 - 1
 
 
 class SimulationError(RuntimeError):
-    """A run stopped because it blew up or a fixed capacity overflowed."""
+    """A run stopped because it blew up or a fixed capacity overflowed.
+
+    ``step``: the first step at which a detector fired (None where not known, as for the energy budget,
+    which is checked once per block); ``particles``: the scene ids named; ``causes``: the detectors that
+    fired ("overflow", "tunnelling", "overlap", "wall", "non-finite", "energy", "grid order"). The
+    simulation's state is left as it was at the end of the checked block (``sim.steps``), which can be
+    up to ``check_every`` steps after ``step``: inspect it, but do not continue the run.
+    """
+
+    def __init__(self, message: str, step: int | None = None, particles=(), causes=()):
+        super().__init__(message)
+        self.step, self.particles, self.causes = step, tuple(int(p) for p in particles), tuple(causes)
 
 
 def check(status: np.ndarray, capacity: int, dt: float, rayleigh_time: float, max_overlap: float,
-          order: np.ndarray) -> None:
+          order: np.ndarray, peak_overlap: tuple[float, float] | None = None) -> None:
     """Raise ``SimulationError`` with a diagnostic if the status word reports a problem. Every flagged
     condition is listed (the first in time is not known per condition: the step is the first of any);
-    each names one particle that raised it (the highest internal index), by its scene index
-    ``order[k]``."""
-    hint = (f"likely cause: dt={dt:.3g} s is too large for the contact stiffness (Rayleigh time "
-            f"{rayleigh_time:.3g} s; dt/t_R={dt / rayleigh_time:.3g}) or impacts are faster than the "
-            "time step resolves; lower dt")
-    found = []
+    each names one particle that raised it (the highest internal index), by its scene id ``order[k]``.
+
+    An overflow is named first: pairs missing from a full list let spheres interpenetrate, so the
+    overlaps that follow are its consequence, not a time-step problem. ``peak_overlap``: (the Hertz peak
+    overlap, as a fraction of the radius, expected at ``speed`` [m/s], the fastest impact the scene can
+    produce); when it is above ``max_overlap`` an overlap is physical (too soft a material), and
+    lowering dt would not help.
+    """
+    def who(slot):
+        return int(order[status[slot] - 1])
+
+    step = int(status[ERROR_STEP]) if status[ERROR_STEP] != NO_STEP else None
+    found, causes, ids = [], [], []
+    if status[TUNNEL_PARTICLE]:
+        causes.append("tunnelling")
+        ids += [who(TUNNEL_PARTICLE), who(TUNNEL_PARTNER)]
+        found.append(f"particles {ids[-2]} and {ids[-1]} approach each other by more than {max_overlap:.3g} of "
+                     "the smaller radius in one step (they can pass through each other unseen)")
+    if status[STRIDE_PARTICLE]:
+        causes.append("tunnelling")
+        ids.append(who(STRIDE_PARTICLE))
+        found.append(f"particle {ids[-1]} moves more than its own radius in one step (it can pass through "
+                     "another sphere unseen)")
     if status[OVERLAP_PARTICLE]:
-        found.append(f"particle {order[status[OVERLAP_PARTICLE] - 1]} overlaps a neighbour or wall by more than "
-                     f"{max_overlap:.3g} of the smaller radius")
+        causes.append("overlap")
+        ids.append(who(OVERLAP_PARTICLE))
+        found.append(f"particle {ids[-1]} overlaps a neighbour or wall by more than {max_overlap:.3g} of the smaller "
+                     "radius")
     if status[WALL_PARTICLE]:
-        found.append(f"particle {order[status[WALL_PARTICLE] - 1]} passed through a wall")
+        causes.append("wall")
+        ids.append(who(WALL_PARTICLE))
+        found.append(f"particle {ids[-1]} passed through a wall")
     if status[NONFINITE_PARTICLE]:
-        found.append(f"particle {order[status[NONFINITE_PARTICLE] - 1]} has a non-finite position or velocity")
-    if found:
-        raise SimulationError(f"at step {int(status[ERROR_STEP])}: " + "; ".join(found) + f"; {hint}")
+        causes.append("non-finite")
+        ids.append(who(NONFINITE_PARTICLE))
+        found.append(f"particle {ids[-1]} has a non-finite position or velocity")
+    if status[OVERFLOW_COUNT] > capacity:
+        p = who(OVERFLOW_PARTICLE)
+        then = f"; the pairs it missed can explain what followed: {'; '.join(found)}" if found else ""
+        raise SimulationError(f"neighbour capacity exceeded: particle {p} has {status[OVERFLOW_COUNT]} candidate "
+                              f"neighbours but max_neighbors={capacity}; raise Simulation(..., max_neighbors=) to at "
+                              f"least {status[OVERFLOW_COUNT]}{then}", step, [p] + ids, ["overflow"] + causes)
     if status[GRID_ORDER]:
         raise SimulationError("internal error: the wp.HashGrid sorted its points in an order that "
                               "warp_dem.contacts' cell index does not reproduce (has Warp's cell hash changed?); "
-                              "the neighbour lists may miss pairs")
-    if status[OVERFLOW_COUNT] > capacity:
-        raise SimulationError(f"neighbour capacity exceeded: particle {order[status[OVERFLOW_PARTICLE] - 1]} has "
-                              f"{status[OVERFLOW_COUNT]} candidate neighbours but max_neighbors={capacity}; "
-                              f"raise Simulation(..., max_neighbors=) to at least {status[OVERFLOW_COUNT]}")
+                              "the neighbour lists may miss pairs", step, ids, ["grid order"] + causes)
+    if not found:
+        return
+    if "tunnelling" in causes:
+        hint = (f"likely cause: dt={dt:.3g} s is too large for the speeds in the scene (the time step must resolve "
+                "each contact: no sphere may close a gap of more than max_overlap of its radius in one step); "
+                "lower dt, or use the automatic dt (dt=None), which allows for the initial speeds")
+    elif peak_overlap is not None and peak_overlap[0] > max_overlap and "overlap" in causes:
+        hint = (f"likely cause: the material is too soft for this impact speed (expected peak overlap "
+                f"{peak_overlap[0]:.3g} of the radius at {peak_overlap[1]:.3g} m/s, above max_overlap={max_overlap:.3g}; "
+                "a smaller dt does not change it): raise youngs_modulus or max_overlap")
+    else:
+        hint = (f"likely cause: dt={dt:.3g} s is too large for the contact stiffness (Rayleigh time "
+                f"{rayleigh_time:.3g} s; dt/t_R={dt / rayleigh_time:.3g}) or impacts are faster than the "
+                "time step resolves; lower dt")
+    raise SimulationError(f"at step {step}: " + "; ".join(found) + f"; {hint}", step, ids, causes)
 
 
 @functools.cache

@@ -12,11 +12,12 @@ import math
 import numbers
 from dataclasses import dataclass
 
+from . import checks as ck
 from .restitution import beta_no_tension, zeta_viscous
 
 
 def _check(name: str, value, ok, allowed: str) -> None:
-    if not (isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value) and ok):
+    if not ok:
         raise ValueError(f"Material: {name}={value!r} is out of range; allowed: {allowed}")
 
 
@@ -43,6 +44,10 @@ class Material:
             value = getattr(self, name)
             if isinstance(value, numbers.Real) and not isinstance(value, bool):
                 object.__setattr__(self, name, float(value))
+        for name in ("density", "youngs_modulus", "poisson_ratio", "restitution", "friction", "rolling_friction"):
+            ck.real(f"Material: {name}", getattr(self, name))  # finite and real before comparing (TypeError)
+        if self.static_friction is not None:
+            ck.real("Material: static_friction", self.static_friction)
         _check("density", self.density, self.density > 0, "> 0 kg/m^3")
         _check("youngs_modulus", self.youngs_modulus, self.youngs_modulus > 0, "> 0 Pa")
         _check("poisson_ratio", self.poisson_ratio, 0.0 <= self.poisson_ratio < 0.5, "0 <= poisson_ratio < 0.5")

@@ -56,6 +56,56 @@ class Features:
         return pair_vec_d if self.scalar == wp.float64 else pair_vec_f
 
 
+def check_precision(scene: Scene, precision: str, damping: str = "restitution") -> None:
+    """Every derived quantity the kernels use (masses, inertias and their inverses, moduli of each pair,
+    the force scale E* R^2 of a deep contact, the state) must be finite and non-zero in ``precision``:
+    E = 1e300, or radii of 1e30 in float32, would otherwise run with inf. Raises ValueError naming the
+    parameter that produced it."""
+    np_s = np.dtype(np.float64 if precision == "float64" else np.float32)
+    top = float(np.finfo(np_s).max)
+
+    def ok(a):
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            b = np.asarray(a, dtype=np.float64)
+            c = b.astype(np_s)
+        return np.isfinite(b) & np.isfinite(c) & ((b == 0) | (c != 0))
+
+    for name, a in (("positions", scene.positions), ("velocities", scene.velocities),
+                    ("angular_velocities", scene.angular_velocities), ("gravity", np.asarray(scene.gravity))):
+        bad = ~ok(a)
+        if bad.any():
+            k = np.argwhere(bad)[0]
+            raise ValueError(f"{name}{list(k) if a.ndim > 1 else ''}={a[tuple(k)]:g} is not representable in "
+                             f"{np_s.name} (largest {top:.3g}); use precision='float64' or smaller values")
+    rho = np.array([m.density for m in scene.materials])[scene.material_index]
+    r = scene.radii
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        mass = 4.0 / 3.0 * np.pi * r**3 * rho
+        inertia = 0.4 * mass * r**2
+        derived = (mass, 1.0 / mass, inertia, 1.0 / inertia)
+    for what, a in zip(("mass", "1/mass", "moment of inertia", "1/moment of inertia"), derived):
+        bad = ~(ok(a) & (a != 0))
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise ValueError(f"radii[{k}]={r[k]:g} m with density {rho[k]:g} kg/m^3 gives a {what} of {a[k]:.3g}, not "
+                             f"representable in {np_s.name} (largest {top:.3g}, smallest normal "
+                             f"{np.finfo(np_s).tiny:.3g}); use precision='float64' or values of ordinary size")
+    walls = [p.material for p in scene.planes]
+    for ia, a in enumerate(scene.materials):
+        for b in list(scene.materials) + walls:
+            c = pair_constants(a, b, damping)
+            sel = scene.material_index == scene.materials.index(a)
+            reach = float(r[sel].max()) if sel.any() else 0.0
+            with np.errstate(over="ignore"):
+                force = c.youngs * reach**2  # Hertz force of an overlap ~ R: 4/3 E* sqrt(R*) R*^1.5
+            for what, v in (("E*", c.youngs), ("G*", c.shear), ("force scale E* R^2", force)):
+                if not (ok(v) and v != 0):
+                    raise ValueError(f"youngs_modulus={a.youngs_modulus:g} (scene.materials[{ia}]) gives a contact "
+                                     f"{what} of {v:.3g}, not "
+                                     f"representable in {np_s.name} (largest {top:.3g}); use precision='float64' "
+                                     "or a modulus of ordinary size")
+
+
 class Model:
     """Static arrays of a simulation (shapes, dtypes and units stated where they are made)."""
 

@@ -7,34 +7,21 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import checks as ck
 from .materials import Material
-
-
-def _vec3(name: str, value, allow_zero: bool = True) -> np.ndarray:
-    v = np.asarray(value, dtype=np.float64)
-    if v.shape != (3,):
-        raise ValueError(f"{name} must be 3 numbers, got shape {v.shape}")
-    if not np.all(np.isfinite(v)):
-        raise ValueError(f"{name}={v.tolist()} must be finite")
-    if not allow_zero and not np.linalg.norm(v) > 0.0:
-        raise ValueError(f"{name}={v.tolist()} must have non-zero length")
-    return v
 
 
 def _per_sphere(name: str, value, n: int, width: int | None, default: float | None = None) -> np.ndarray:
     shape = (n,) if width is None else (n, width)
     if value is None:
         return np.full(shape, default, dtype=np.float64)
-    a = np.asarray(value, dtype=np.float64)
+    a = ck.real_array(name, value)
     if a.ndim == 0 and width is None:
         a = np.full(shape, float(a))
     elif width is not None and a.shape == (width,):
         a = np.tile(a, (n, 1))
     if a.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
-    bad = np.flatnonzero(~np.all(np.isfinite(a.reshape(n, -1)), axis=1))
-    if bad.size:
-        raise ValueError(f"{name}[{bad[0]}]={a[bad[0]].tolist()} is not finite")
     return a
 
 
@@ -61,7 +48,7 @@ class Scene:
     planes: list = field(default_factory=list)
 
     def __post_init__(self):
-        self.gravity = tuple(_vec3("gravity", self.gravity))
+        self.gravity = tuple(float(g) for g in ck.vec3("Scene: gravity", self.gravity))
 
     @property
     def num_spheres(self) -> int:
@@ -69,7 +56,7 @@ class Scene:
 
     def _material_id(self, material: Material) -> int:
         if not isinstance(material, Material):
-            raise ValueError(f"material must be a warp_dem.Material, got {type(material).__name__}")
+            raise TypeError(f"material={material!r} must be a warp_dem.Material, not {type(material).__name__}")
         for k, m in enumerate(self.materials):
             if m == material:
                 return k
@@ -79,19 +66,18 @@ class Scene:
     def add_spheres(self, positions, radii, material: Material, velocities=None, angular_velocities=None) -> range:
         """Add N spheres: positions (N,3) [m], radii (N,) or scalar [m] > 0, velocities (N,3) [m/s],
         angular_velocities (N,3) [rad/s]. Returns the range of the new sphere indices."""
-        p = np.asarray(positions, dtype=np.float64)
-        if p.ndim == 1 and p.shape == (3,):
+        p = ck.real_array("add_spheres: positions", positions)
+        if p.shape == (3,):
             p = p[None, :]
-        if p.ndim != 2 or p.shape[1] != 3:
-            raise ValueError(f"positions must have shape (N, 3), got {p.shape}")
+        if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] == 0:
+            raise ValueError(f"add_spheres: positions must have shape (N, 3) with N >= 1, got {p.shape}")
         n = p.shape[0]
-        p = _per_sphere("positions", p, n, 3)
-        r = _per_sphere("radii", radii, n, None)
+        r = _per_sphere("add_spheres: radii", radii, n, None)
         bad = np.flatnonzero(~(r > 0.0))
         if bad.size:
-            raise ValueError(f"radii[{bad[0]}]={r[bad[0]]} is out of range; allowed: > 0 m")
-        v = _per_sphere("velocities", velocities, n, 3, 0.0)
-        w = _per_sphere("angular_velocities", angular_velocities, n, 3, 0.0)
+            raise ValueError(f"add_spheres: radii[{bad[0]}]={r[bad[0]]} is out of range; allowed: > 0 m")
+        v = _per_sphere("add_spheres: velocities", velocities, n, 3, 0.0)
+        w = _per_sphere("add_spheres: angular_velocities", angular_velocities, n, 3, 0.0)
         mid = self._material_id(material)
         start = self.num_spheres
         self.positions = np.concatenate([self.positions, p])
@@ -104,8 +90,8 @@ class Scene:
     def add_plane(self, point=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0), material: Material | None = None) -> int:
         """Add an infinite wall; ``normal`` points into the domain; ``material=None``: perfectly rigid,
         with the touching sphere's surface values (restitution, friction). Returns the plane index."""
-        pt = _vec3("plane point", point)
-        nv = _vec3("plane normal", normal, allow_zero=False)
+        pt = ck.vec3("add_plane: point", point)
+        nv = ck.vec3("add_plane: normal", normal, nonzero=True)
         if material is not None:
             self._material_id(material)
         self.planes.append(Plane(pt, nv / np.linalg.norm(nv), material))

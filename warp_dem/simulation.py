@@ -8,48 +8,78 @@ the scene, and advances it. ``step`` reads as the algorithm:
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import numpy as np
 import warp as wp
 
+from . import checks as ck
 from . import diagnostics as dg
 from .contacts import Contacts, spatial_order
 from .integrate import make_integrate_kernel
-from .model import Model
+from .model import Model, check_precision
 from .physics.forces import make_force_kernel
 from .scene import Scene
 from .state import State
-from .timestep import accuracy_choice, automatic_dt, expected_impact_speed, fall_heights
+from .timestep import accuracy_choice, automatic_dt, expected_impact_speed, fall_heights, peak_overlap
 
 
 INTEGRATORS = ("verlet", "euler", "verlet_predicted")
 
 
-def _check_options(dt, skin, max_neighbors, max_overlap, check_every, energy_tolerance, rolling, damping,
-                   integrator, accuracy, damping_reference_speed, precision) -> None:
-    """Reject bad options with the parameter, its value and the allowed range, before any kernel runs."""
-    choices = [("integrator", integrator, (None,) + INTEGRATORS), ("rolling", rolling, ("cdt", "epsd2")),
-               ("precision", precision, ("float32", "float64")),
-               ("damping", damping, ("restitution", "viscous"))]
-    for name, val, allowed in choices:
-        if val not in allowed:
-            raise ValueError(f"Simulation: {name}={val!r}; allowed: {allowed}")
-    for name, val, ok, rng in [
-        ("dt", dt, dt is None or (np.isfinite(dt) and dt > 0), "> 0 s, or None for automatic"),
-        ("skin", skin, skin is None or (np.isfinite(skin) and skin >= 0), ">= 0 m, or None"),
-        ("max_neighbors", max_neighbors, max_neighbors is None or max_neighbors >= 1, ">= 1, or None"),
-        ("max_overlap", max_overlap, 0 < max_overlap <= 1, "0 < max_overlap <= 1"),
-        ("check_every", check_every, check_every >= 1, ">= 1"),
-        ("energy_tolerance", energy_tolerance, energy_tolerance > 0, "> 0"),
-        ("damping_reference_speed", damping_reference_speed,
-         damping_reference_speed is None or damping_reference_speed > 0, "> 0 m/s, or None"),
-        ("accuracy", accuracy, accuracy is None or (isinstance(accuracy, (int, float)) and 0 < accuracy < 1),
-         "0 < accuracy < 1, or None"),
-    ]:
-        if not ok:
-            raise ValueError(f"Simulation: {name}={val!r} is out of range; allowed: {rng}")
+def _check_options(scene, dt, device, skin, max_neighbors, max_overlap, check_every, energy_tolerance, rolling,
+                   damping, integrator, accuracy, damping_reference_speed, precision, use_graph, specialize):
+    """Reject bad options with the parameter, its value and the allowed range, before any kernel runs.
+    Returns the Warp device."""
+    if not isinstance(scene, Scene):
+        raise TypeError(f"Simulation: scene={scene!r} must be a warp_dem.Scene, not {type(scene).__name__}")
+    ck.choice("Simulation: integrator", integrator, (None,) + INTEGRATORS)
+    ck.choice("Simulation: rolling", rolling, ("cdt", "epsd2"))
+    ck.choice("Simulation: precision", precision, ("float32", "float64"))
+    ck.choice("Simulation: damping", damping, ("restitution", "viscous"))
+    ck.flag("Simulation: use_graph", use_graph)
+    ck.flag("Simulation: specialize", specialize)
+    for name, val, lo, hi, lo_open, allowed in [
+            ("dt", dt, 0.0, None, True, "> 0 s, or None for automatic"),
+            ("skin", skin, 0.0, None, False, ">= 0 m, or None"),
+            ("damping_reference_speed", damping_reference_speed, 0.0, None, True, "> 0 m/s, or None"),
+            ("accuracy", accuracy, 0.0, 1.0, True, "0 < accuracy < 1, or None")]:
+        if val is not None:
+            ck.real(f"Simulation: {name}", val, lo, hi, lo_open=lo_open, hi_open=name == "accuracy", allowed=allowed)
+    if max_neighbors is not None:
+        ck.integer("Simulation: max_neighbors", max_neighbors, 1, allowed=">= 1, or None")
+    ck.real("Simulation: max_overlap", max_overlap, 0.0, 1.0, lo_open=True, allowed="0 < max_overlap <= 1")
+    ck.integer("Simulation: check_every", check_every, 1)
+    ck.real("Simulation: energy_tolerance", energy_tolerance, 0.0, lo_open=True, allowed="> 0")
     if accuracy is not None and (dt is not None or integrator is not None):
         raise ValueError("Simulation: accuracy= picks dt and integrator; give either accuracy or dt/integrator")
+    if scene.num_spheres == 0:
+        raise ValueError("Simulation: scene has no spheres; add some with Scene.add_spheres")
+    return ck.device("Simulation: device", device)
+
+
+def _check_capacity(max_neighbors: int, n: int, bytes_per_slot: int, device) -> None:
+    """The slots must be indexable with int32 and fit in the device's memory."""
+    slots = n * max_neighbors
+    need = slots * bytes_per_slot
+    if device.is_cuda:
+        have = device.total_memory
+    else:
+        have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    if slots >= 2**31 or need > have:
+        raise ValueError(f"Simulation: max_neighbors={max_neighbors} is too large for {n} particles: "
+                         f"{slots} slots would need {need / 1e9:.3g} GB (this device has {have / 1e9:.3g} GB"
+                         f"{'' if slots < 2**31 else ', and slots are indexed with int32: at most 2^31 - 1'}); "
+                         "allowed: max_neighbors x particles < 2^31 and within memory")
+
+
+def _check_dt(dt: float, np_scalar, source: str) -> float:
+    """dt must be finite and > 0 in the simulation's precision, whether given or computed."""
+    if not (np.isfinite(dt) and dt > 0.0 and np_scalar(dt) > 0.0 and np.isfinite(np_scalar(dt))):
+        raise ValueError(f"Simulation: dt={dt!r} s ({source}) is not a finite time step > 0 in "
+                         f"{np.dtype(np_scalar).name}; check the materials' density and youngs_modulus and the "
+                         "radii, or give dt")
+    return float(dt)
 
 
 class Simulation:
@@ -85,38 +115,51 @@ class Simulation:
                  check_every: int = 500, use_graph: bool = True, rolling: str = "epsd2",
                  energy_tolerance: float = 0.01, integrator: str | None = None, specialize: bool = True,
                  accuracy: float | None = None):
-        _check_options(dt=dt, skin=skin, max_neighbors=max_neighbors, max_overlap=max_overlap,
-                       check_every=check_every, energy_tolerance=energy_tolerance, rolling=rolling,
-                       damping=damping, integrator=integrator, accuracy=accuracy,
-                       damping_reference_speed=damping_reference_speed, precision=precision)
+        self.device = _check_options(scene=scene, dt=dt, device=device, skin=skin, max_neighbors=max_neighbors,
+                                     max_overlap=max_overlap, check_every=check_every,
+                                     energy_tolerance=energy_tolerance, rolling=rolling, damping=damping,
+                                     integrator=integrator, accuracy=accuracy,
+                                     damping_reference_speed=damping_reference_speed, precision=precision,
+                                     use_graph=use_graph, specialize=specialize)
         integrator = integrator or "verlet"
-        wp.init()
-        self.device = wp.get_device(device)
         self.scene = scene
-        r_max = float(scene.radii.max()) if scene.num_spheres else 0.0
+        r_max = float(scene.radii.max())
         self.skin = 0.4 * r_max if skin is None else float(skin)
         # particles are stored in the hash grid's cell order (memory locality); order[k] is the scene
         # index of internal particle k, and state.numpy() / error messages use the scene's numbering
+        check_precision(scene, precision, damping)  # before the sort's kernel runs
         self.order = spatial_order(scene.positions, 2.0 * r_max, self.device)  # the same for any skin
         scene = self._scene = scene.reordered(self.order)
         self.model = Model(scene, precision, damping, self.device, rolling, integrator, specialize)
+        np_s = np.float64 if precision == "float64" else np.float32
         auto_dt, self.rayleigh_time = automatic_dt(self.model, scene)
-        self.dt = float(dt) if dt is not None else auto_dt
+        if dt is None:
+            self.dt = _check_dt(auto_dt, np_s, f"automatic: min(0.2 t_R, t_H/20) with t_R={self.rayleigh_time:.3g} s")
+        else:
+            self.dt = _check_dt(float(dt), np_s, "given")
         self.choice = f"dt={self.dt:.4g} s ({'given' if dt is not None else 'min(0.2 t_R, t_H/20)'}), {integrator}"
         if accuracy is not None:
             self.dt, integrator, self.choice = accuracy_choice(self.model, scene, float(accuracy))
+            self.dt = _check_dt(self.dt, np_s, f"from accuracy={accuracy}")
             self.model.features = dataclasses.replace(self.model.features, integrator=integrator)
         self.state = State(self.model, scene, self.order)
         m, f = self.model, self.model.features
         ratio = m.radius_max / m.radius_min
         if max_neighbors is None:
             max_neighbors = 16 if ratio < 1.05 else int(min(16 * np.ceil(ratio) ** 2, 256))
-        self.contacts = Contacts(m, self.skin, max_neighbors)
+        vec_bytes = 3 * np.dtype(np_s).itemsize
+        _check_capacity(int(max_neighbors), m.num_particles,
+                        4 + vec_bytes * (int(f.friction) + int(f.rolling_history)), self.device)
+        self.contacts = Contacts(m, self.skin, max_neighbors, self.dt, float(max_overlap))
         self.contacts.size_grid(scene.positions)
         self.max_overlap = float(max_overlap)
         self.check_every = int(check_every)
         v_ref = damping_reference_speed or max(expected_impact_speed(scene), 1e-3)
         self.damping_reference_speed = float(v_ref)
+        # (Hertz peak overlap / radius, speed) at the fastest expected impact: tells a physical overlap
+        # (too soft a material) from one that a smaller dt would remove
+        speed = expected_impact_speed(scene)
+        self._peak_overlap = (peak_overlap(self.model, scene, speed), speed)
         self.time = 0.0
         self.steps = 0
         status = np.zeros(dg.SIZE, dtype=np.int32)
@@ -152,7 +195,7 @@ class Simulation:
             wp.copy(st.velocities_predicted, st.velocities)
             wp.copy(st.angular_velocities_predicted, st.angular_velocities)
         # initial neighbour list and forces at t = 0
-        self.contacts.rebuild(st.positions, self.status)
+        self.contacts.rebuild(st.positions, st.velocities, self.status)
         self._launch_forces()
         self._check(initial=True)
         self._energy_kernel = dg.make_energy_kernel(s)
@@ -168,7 +211,7 @@ class Simulation:
         wp.launch(self._forces, dim=self.model.num_particles, inputs=self._force_args, device=self.device)
 
     def _rebuild(self):
-        self.contacts.rebuild(self.state.positions, self.status)
+        self.contacts.rebuild(self.state.positions, self.state.velocities, self.status)
 
     def _substep(self, integrate_args):
         wp.launch(self._integrate, dim=self.model.num_particles, inputs=integrate_args, device=self.device)
@@ -194,9 +237,7 @@ class Simulation:
 
     def step(self, steps: int = 1) -> None:
         """Advance ``steps`` time steps; checks for blow-ups and overflow every ``check_every`` steps."""
-        if int(steps) != steps or steps < 0:
-            raise ValueError(f"steps={steps!r} must be a non-negative integer")
-        left = int(steps)
+        left = ck.integer("step: steps", steps, 0)
         while left > 0:
             k = min(left, self.check_every)
             self._advance(k)
@@ -224,13 +265,34 @@ class Simulation:
     def _check(self, initial: bool = False, block: int = 0) -> None:
         """Read the device status word (once per ``check_every`` steps) and the energy budget."""
         status = self.status.numpy()
-        if initial and (status[dg.OVERLAP_PARTICLE] or status[dg.WALL_PARTICLE]):
-            who = max(status[dg.OVERLAP_PARTICLE], status[dg.WALL_PARTICLE]) - 1
-            raise ValueError(f"positions: sphere {self.order[who]} starts overlapping a neighbour or wall by more than "
-                             f"max_overlap={self.max_overlap} of its radius (or its centre is behind a wall)")
-        dg.check(status, self.contacts.capacity, self.dt, self.rayleigh_time, self.max_overlap, self.order)
+        if initial and (status[dg.OVERLAP_PARTICLE] or status[dg.WALL_PARTICLE]) and status[dg.OVERFLOW_COUNT] <= \
+                self.contacts.capacity:
+            raise ValueError(self._initial_overlaps())
+        dg.check(status, self.contacts.capacity, self.dt, self.rayleigh_time, self.max_overlap, self.order,
+                 self._peak_overlap)
         if not initial:
             self._check_energy(block)
+
+    def _initial_overlaps(self) -> str:
+        """Name the spheres (scene ids) that start too deep in a neighbour or a wall, or at one centre."""
+        x = self.state.positions.numpy().astype(np.float64)
+        r, order, limit = self.model.radius_np, self.order, self.max_overlap
+        i, j = self.contacts.touching_pairs(x)
+        dist = np.linalg.norm(x[i] - x[j], axis=1)
+        deep = r[i] + r[j] - dist > limit * np.minimum(r[i], r[j])
+        found = []
+        for a, b, d in zip(i[deep], j[deep], dist[deep]):
+            depth = (r[a] + r[b] - d) / min(r[a], r[b])
+            a, b = sorted((int(order[a]), int(order[b])))
+            found.append(f"spheres {a} and {b} are at the same centre" if d == 0.0 else
+                         f"spheres {a} and {b} overlap by {depth:.3g} of the smaller radius")
+        for k, p in enumerate(self._scene.planes):
+            h = (x - p.point) @ p.normal
+            for a in np.flatnonzero(r - h > limit * r):
+                found.append(f"sphere {int(order[a])} {'has its centre behind' if h[a] < 0 else 'overlaps'} plane {k}")
+        listed = "; ".join(found[:5]) + (f"; and {len(found) - 5} more" if len(found) > 5 else "")
+        return (f"positions: {listed} (allowed: overlaps up to max_overlap={limit} of the smaller radius, no two "
+                "spheres at one centre, centres in front of every plane)")
 
     def mechanical_energy(self) -> float:
         """Kinetic plus gravitational energy [J] (potential zero at the origin), reduced on the device."""
@@ -265,8 +327,16 @@ class Simulation:
         fall = float(np.sum(m.mass_np * g * fall_heights(sc)))
         # potential energy noise of positions rounded to the precision, far from the origin
         eps = np.finfo(np.float64 if m.features.scalar == wp.float64 else np.float32).eps
-        noise = float(np.sum(m.mass_np) * g * 1e3 * eps * (np.abs(x).max() + m.radius_max))
-        return e0 + w0, max(self.kinetic_energy() + w0 + fall + noise, 1e-300)
+        size = np.abs(x).max() + m.radius_max
+        noise = float(np.sum(m.mass_np) * g * 1e3 * eps * size)
+        # the elastic energy the precision cannot resolve: every contact a sphere can have (6 neighbours,
+        # 3 walls) at an overlap of a few rounding steps of its position, W = 8/15 E* sqrt(R*) delta^(5/2).
+        # Round-off alone moves that much energy in and out of a packing at rest (in float32 an FCC block
+        # without gravity holds about 1e-14 J in all: its noise would read as a runaway)
+        youngs = max(c.youngs for row in m.pairs + m.wall_pairs for c in row)
+        contacts = m.num_particles * (6 + min(m.num_planes, 3))
+        resolution = contacts * 8.0 / 15.0 * youngs * np.sqrt(m.radius_max) * (4.0 * eps * size) ** 2.5
+        return e0 + w0, max(self.kinetic_energy() + w0 + fall + noise, resolution, 1e-300)
 
     def _check_energy(self, block: int) -> None:
         e = self.mechanical_energy()

@@ -45,6 +45,30 @@ def expected_impact_speed(scene: Scene) -> float:
     return float(surface.max() + fall)
 
 
+def hertz_peak_overlap(m_eff, r_eff, youngs_eff, speed):
+    """Largest overlap of an elastic Hertz impact, (15 m* v^2 / (16 E* sqrt(R*)))^(2/5) [m] (physics-reference §2)."""
+    return (15.0 * m_eff * speed**2 / (16.0 * youngs_eff * np.sqrt(r_eff))) ** 0.4
+
+
+def peak_overlap(model: Model, scene: Scene, speed: float) -> float:
+    """The deepest elastic Hertz overlap, as a fraction of the smaller radius, of any material pair (the
+    largest sphere of each; twice ``speed`` between two spheres, as ``automatic_dt``) or sphere on a
+    wall, at impact ``speed`` [m/s]. Damping only lowers it."""
+    worst = 0.0
+    present = [k for k in range(len(scene.materials)) if (scene.material_index == k).any()]
+    big = {k: int(np.flatnonzero(scene.material_index == k)[np.argmax(scene.radii[scene.material_index == k])])
+           for k in present}
+    for k in present:
+        r1, m1 = scene.radii[big[k]], model.mass_np[big[k]]
+        for k2 in present:
+            r2, m2 = scene.radii[big[k2]], model.mass_np[big[k2]]
+            d = hertz_peak_overlap(m1 * m2 / (m1 + m2), r1 * r2 / (r1 + r2), model.pairs[k][k2].youngs, 2.0 * speed)
+            worst = max(worst, d / min(r1, r2))
+        for c in model.wall_pairs[k]:
+            worst = max(worst, hertz_peak_overlap(m1, r1, c.youngs, speed) / r1)
+    return float(worst)
+
+
 def _times(model: Model, scene: Scene) -> tuple[float, float]:
     """(smallest Rayleigh time, shortest Hertz time at the fastest expected impact; inf if at rest)."""
     t_r = np.inf

@@ -61,14 +61,16 @@ def _method(options: dict, sims: list):
 
 # --- failure reasons -------------------------------------------------------------------------------
 
-FLAGS = {dg.NONFINITE_PARTICLE: "non-finite", dg.OVERLAP_PARTICLE: "overlap", dg.WALL_PARTICLE: "wall"}
+FLAGS = {dg.NONFINITE_PARTICLE: "non-finite", dg.OVERLAP_PARTICLE: "overlap", dg.WALL_PARTICLE: "wall",
+         dg.TUNNEL_PARTICLE: "tunnelling", dg.STRIDE_PARTICLE: "tunnelling"}
 
 
 def failure_kind(exc: BaseException) -> str:
     """The detector that stopped a run, from its message (the same detectors the Simulation uses)."""
     msg = str(exc)
     if isinstance(exc, wd.SimulationError):
-        for key, kind in (("non-finite", "non-finite"), ("overlaps a neighbour", "overlap"),
+        for key, kind in (("neighbour capacity exceeded", "neighbour overflow"), ("in one step", "tunnelling"),
+                          ("non-finite", "non-finite"), ("overlaps a neighbour", "overlap"),
                           ("passed through a wall", "wall"), ("energy runaway", "energy runaway"),
                           ("neighbour capacity exceeded", "neighbour overflow")):
             if key in msg:

@@ -296,7 +296,8 @@ def summary_markdown(rows, refs, meta) -> str:
              markdown(["benchmark", "tolerance", "error"],
                       [[SHORT[b], f"{t:g}", k] for b, (t, k) in TOLERANCES.items()]),
              "", "A run is *failed* when a run-time detector of the Simulation stops it (non-finite values, overlap "
-             "beyond max_overlap of the radius, a sphere through a wall, energy runaway) or when a contact "
+             "beyond max_overlap of the radius, a sphere through a wall, tunnelling: a pair closing too fast for the step, "
+             "energy runaway) or when a contact "
              f"gains energy (rebound energy restitution > {1 + ENERGY_GAIN_E:g}; gas E_end/E_0 - 1 > "
              f"{ENERGY_GAIN_GAS:g}); *inaccurate* when its error exceeds the tolerance; *ok* otherwise.", ""]
     if refs:
