@@ -53,14 +53,14 @@ def hertz_peak_overlap(m_eff, r_eff, youngs_eff, speed):
 def peak_overlap(model: Model, scene: Scene, speed: float) -> float:
     """The deepest elastic Hertz overlap, as a fraction of the smaller radius, of any material pair (the
     largest sphere of each; twice ``speed`` between two spheres, as ``automatic_dt``) or sphere on a
-    wall, at impact ``speed`` [m/s]. Damping only lowers it."""
+    wall, at impact ``speed`` [m/s] (pairs only where there are two spheres). Damping only lowers it."""
     worst = 0.0
     present = [k for k in range(len(scene.materials)) if (scene.material_index == k).any()]
     big = {k: int(np.flatnonzero(scene.material_index == k)[np.argmax(scene.radii[scene.material_index == k])])
            for k in present}
     for k in present:
         r1, m1 = scene.radii[big[k]], model.mass_np[big[k]]
-        for k2 in present:
+        for k2 in present if scene.num_spheres > 1 else ():
             r2, m2 = scene.radii[big[k2]], model.mass_np[big[k2]]
             d = hertz_peak_overlap(m1 * m2 / (m1 + m2), r1 * r2 / (r1 + r2), model.pairs[k][k2].youngs, 2.0 * speed)
             worst = max(worst, d / min(r1, r2))
