@@ -102,6 +102,9 @@ def pair_constants(a: Material, b: Material | None, damping: str = "restitution"
     Mixed pairs take the smaller restitution and the smaller friction coefficients (the weaker surface
     governs, as YADE does for friction); a rigid wall uses the particle's own surface values.
     """
+    if not isinstance(a, Material) or not (b is None or isinstance(b, Material)):
+        bad, name = (a, "a") if not isinstance(a, Material) else (b, "b")
+        raise TypeError(f"pair_constants: {name}={bad!r} must be a warp_dem.Material{' or None' if name == 'b' else ''}")
     e_star = 1.0 / (_inv_term(a, False) + _inv_term(b, False))
     g_star = 1.0 / (_inv_term(a, True) + _inv_term(b, True))
     other = a if b is None else b

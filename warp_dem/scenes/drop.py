@@ -3,6 +3,7 @@ the first layer hits the floor and the later ones land on each other."""
 
 import numpy as np
 
+from .. import checks as ck
 from ..materials import Material
 from ..scene import Scene
 
@@ -14,6 +15,10 @@ DEMO_MATERIAL = Material(density=2500.0, youngs_modulus=5.0e7, poisson_ratio=0.2
 def drop_scene(nx: int = 6, layers: int = 8, radius: float = 5e-3, seed: int = 0) -> Scene:
     """nx x nx x layers spheres (radii radius x U(0.8, 1.0)) on a jittered lattice of spacing
     3 radius, the lowest layer 3 radius above the floor, in a box of side nx x 3 radius."""
+    ck.integer("drop_scene: nx", nx, 1)
+    ck.integer("drop_scene: layers", layers, 1)
+    ck.real("drop_scene: radius", radius, 0.0, lo_open=True, allowed="> 0 m")
+    ck.integer("drop_scene: seed", seed, 0)
     rng = np.random.default_rng(seed)
     spacing = 3.0 * radius
     side = nx * spacing
