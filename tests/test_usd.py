@@ -214,3 +214,86 @@ def test_asset_matches_code():
     assert len(expected) == 3
     assert _describe(asset.GetDefaultPrim()) == expected, (
         "assets/sphere_marker.usda is stale: run python -m warp_dem.usd --write-prototype assets/sphere_marker.usda")
+
+
+def test_read_usd_of_a_file_that_is_not_usd(tmp_path):
+    """Missing, empty, garbage or foreign files: an OSError or ValueError naming the path, not pxr's
+    Tf.ErrorException (whose text is C++ function names and source lines)."""
+    from pxr import Tf
+
+    empty, garbage, text = tmp_path / "empty.usdc", tmp_path / "garbage.usdc", tmp_path / "garbage.usda"
+    empty.write_bytes(b"")
+    garbage.write_bytes(b"\x00not a crate file" * 10)
+    text.write_text("this is not usda\n")
+    plain = tmp_path / "plain.usda"
+    stage = Usd.Stage.CreateInMemory()  # kept: a layer handle dies with its stage
+    stage.GetRootLayer().Export(str(plain))  # valid USD, no PointInstancer
+    cases = [(tmp_path / "missing.usdc", FileNotFoundError, "no such file"),
+             (tmp_path, IsADirectoryError, "is a directory"),
+             (empty, ValueError, "empty"),
+             (garbage, ValueError, "not a readable USD file"),
+             (text, ValueError, "not a readable USD file: .*not a valid usda layer"),
+             (plain, ValueError, "holds no PointInstancer")]
+    for path, error, match in cases:
+        with pytest.raises(error, match=match) as info:
+            read_usd(path)
+        assert not isinstance(info.value, Tf.ErrorException)
+        assert f"path={str(path)!r}" in str(info.value)
+        assert "crateFile.cpp" not in str(info.value) and info.value.__cause__ is None
+    with pytest.raises(TypeError, match="path=3"):
+        read_usd(3)
+
+
+def test_writer_rejects_bools_and_strings(tmp_path):
+    ok, path = np.ones(N), tmp_path / "run.usdc"
+    for kw, error, match in [({"fps": True}, TypeError, "fps=True must be a real number"),
+                             ({"fps": "60"}, TypeError, "fps"),
+                             ({"fps": float("inf")}, ValueError, "fps=inf is out of range; allowed: > 0"),
+                             ({"save_every": 2.0}, TypeError, "save_every=2.0 must be an integer"),
+                             ({"save_every": True}, TypeError, "save_every"),
+                             ({"up_axis": "X"}, ValueError, "up_axis='X' is not allowed; allowed: 'Y', 'Z'")]:
+        with pytest.raises(error, match=match):
+            UsdWriter(path, ok, **kw)
+    with pytest.raises(TypeError, match="radii must hold real numbers, got bools"):
+        UsdWriter(path, np.ones(N, bool))
+    with pytest.raises(FileNotFoundError, match=r"path=.*nowhere.*does not exist"):
+        UsdWriter(tmp_path / "nowhere" / "run.usdc", ok)
+    with pytest.raises(IsADirectoryError, match="is a directory"):
+        (tmp_path / "d.usda").mkdir()
+        UsdWriter(tmp_path / "d.usda", ok)
+    assert sorted(os.listdir(tmp_path)) == ["d.usda"]
+
+
+def test_failed_export_is_an_oserror_and_leaves_no_temporary(tmp_path, monkeypatch):
+    from pxr import Sdf, Tf
+
+    path = tmp_path / "run.usdc"
+    w = UsdWriter(path, np.ones(N), save_every=1)
+
+    def export(layer, name, *args, **kwargs):
+        Path(name).write_bytes(b"partial")  # what a failing export can leave
+        raise Tf.ErrorException("Error in 'Export' at line 1 in file x.cpp : 'No space left on device'")
+
+    monkeypatch.setattr(Sdf.Layer, "Export", export)
+    x, q, v, om = (a[0] for a in _random_frames(np.random.default_rng(7), f=1))
+    with pytest.raises(OSError, match="could not write .*No space left on device"):
+        w.write_frame(x, q, v, om)
+    assert os.listdir(tmp_path) == []
+
+
+def test_interrupted_frame_is_not_half_written(tmp_path, monkeypatch):
+    """Ctrl-C between two attribute writes of one frame: that frame is dropped whole, the others kept."""
+    path = tmp_path / "run.usdc"
+    frames = _random_frames(np.random.default_rng(8), f=2)
+    with pytest.raises(KeyboardInterrupt):
+        with UsdWriter(path, np.ones(N), save_every=100) as w:
+            w.write_frame(*(a[0] for a in frames))
+            monkeypatch.setattr("warp_dem.usd.np.degrees", lambda a: (_ for _ in ()).throw(KeyboardInterrupt))
+            w.write_frame(*(a[1] for a in frames))  # positions, orientations, velocities set; then Ctrl-C
+    monkeypatch.undo()
+    d = read_usd(path)
+    assert d["frames"] == 1 and w.frames == 1
+    stage = Usd.Stage.Open(str(path))
+    pi = UsdGeom.PointInstancer(stage.GetPrimAtPath("/World/Particles"))
+    for attr in (pi.GetPositionsAttr(), pi.GetOrientationsAttr(), pi.GetVelocitiesAttr()):
+        assert attr.GetTimeSamples() == [0.0]

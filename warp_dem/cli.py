@@ -1,7 +1,20 @@
-"""The ``warp-dem`` command line."""
+"""The ``warp-dem`` command line.
+
+Every option is checked while the arguments are parsed (argparse ``type=`` functions built on
+``warp_dem.checks`` and the output-path checks of ``warp_dem.usd``), so a bad value or an output path
+that cannot be written stops the command before any kernel compiles or any case runs. Exit status: 0 ok,
+1 a checked validation row failed or a run blew up (SimulationError), 2 a usage error, 130 Ctrl-C,
+143 SIGTERM (both after saving what can be saved).
+"""
 
 import argparse
+import os
+import signal
 import sys
+import threading
+import time
+
+from . import __version__, checks
 
 
 def _demo(args) -> int:
@@ -14,6 +27,16 @@ def _demo(args) -> int:
     s = record(sim, args.out, args.duration, args.fps, progress=not args.quiet)
     print("demo: " + summary_line(s))
     return 0
+
+
+def _demo_saved(args, exc, started) -> str:
+    from .record import RecordInterrupted
+
+    s = exc.summary if isinstance(exc, RecordInterrupted) else None
+    if not s or not s["frames"]:
+        return "nothing saved"
+    return (f"saved {s['frames']} frames (simulated t = 0 to {s['simulated_seconds']:.4g} s, "
+            f"{s['fps']:.6g} fps) to {s['path']}")
 
 
 def _bench(args) -> int:
@@ -55,8 +78,6 @@ def _validate(args) -> int:
 def _tradeoff(args) -> int:
     from .tradeoff import run_tradeoff
 
-    if args.jobs < 1:
-        raise ValueError(f"--jobs {args.jobs} is out of range; allowed: >= 1")
     command = f"warp-dem tradeoff{' --quick' if args.quick else ''} --out {args.out} --jobs {args.jobs}"
     progress = None if args.quiet else (lambda text: print(f"  {text}", file=sys.stderr, flush=True))
     r = run_tradeoff(args.out, quick=args.quick, jobs=args.jobs, progress=progress, command=command)
@@ -70,33 +91,120 @@ def _tradeoff(args) -> int:
     return 0
 
 
+def _written_since(started, *paths) -> list[str]:
+    """Files among ``paths`` (files or directories, searched recursively) modified since ``started``."""
+    found = []
+    for p in filter(None, paths):
+        walk = os.walk(p) if os.path.isdir(p) else [(os.path.dirname(p), [], [os.path.basename(p)])]
+        for root, _, names in walk:
+            for name in names:
+                f = os.path.join(root, name)
+                try:
+                    if os.stat(f).st_mtime >= started - 0.5:  # slack: coarse file-system clocks
+                        found.append(f)
+                except OSError:
+                    pass
+    return sorted(found)
+
+
+def _files_saved(*option_names):
+    def describe(args, exc, started) -> str:
+        files = _written_since(started, *(getattr(args, name) for name in option_names))
+        return "wrote " + ", ".join(files) if files else "nothing saved"
+    return describe
+
+
+def _nothing_saved(args, exc, started) -> str:
+    return "nothing saved"
+
+
+# argparse ``type=`` functions. Each raises ArgumentTypeError, so argparse prints
+# "warp-dem CMD: error: argument --OPT: <why>" and exits with status 2.
+
+def _checked(check, *args, **kwargs):
+    try:
+        return check(*args, **kwargs)
+    except (TypeError, ValueError, OSError) as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
+def _real(name, lo=None, lo_open=False):
+    def parse(text):
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}={text!r} is not a number") from None
+        return _checked(checks.real, name, value, lo=lo, lo_open=lo_open)
+    return parse
+
+
+def _integer(name, lo=None):
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}={text!r} is not an integer") from None
+        return _checked(checks.integer, name, value, lo=lo)
+    return parse
+
+
+def _usd_file(text):
+    from .usd import SUFFIXES, writable_file
+
+    return str(_checked(writable_file, "path", text, SUFFIXES))
+
+
+def _output_file(text):
+    from .usd import writable_file
+
+    return str(_checked(writable_file, "path", text))
+
+
+def _output_dir(text):
+    from .usd import writable_dir
+
+    return str(_checked(writable_dir, "directory", text))
+
+
+def _device(text):
+    _checked(checks.device, "device", text)
+    return text
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="warp-dem", description="Hertz-Mindlin DEM for spheres on NVIDIA Warp.")
+    p.add_argument("--version", action="version", version=f"warp-dem {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     d = sub.add_parser("demo", help="drop a few hundred spheres into a box and write a USD animation",
                        description="Run the built-in drop test (nx*nx*layers spheres falling in layers into "
                                    "an open box) and write it as a UsdGeom.PointInstancer animation.")
-    d.add_argument("--out", default="drop.usdc", help="output file, .usdc (binary) or .usda (text) [drop.usdc]")
-    d.add_argument("--duration", type=float, default=1.5, help="simulated seconds [1.5]")
-    d.add_argument("--fps", type=float, default=60.0, help="frames per simulated second [60]")
-    d.add_argument("--nx", type=int, default=6, help="spheres per side of each layer [6]")
-    d.add_argument("--layers", type=int, default=8, help="number of layers [8]")
+    d.add_argument("--out", type=_usd_file, default="drop.usdc",
+                   help="output file, .usdc (binary) or .usda (text), in an existing directory [drop.usdc]")
+    d.add_argument("--duration", type=_real("duration", lo=0.0, lo_open=True), default=1.5,
+                   help="simulated seconds, > 0 [1.5]")
+    d.add_argument("--fps", type=_real("fps", lo=0.0, lo_open=True), default=60.0,
+                   help="frames per simulated second, > 0; the file's rate is the nearest whole number of steps "
+                        "per frame [60]")
+    d.add_argument("--nx", type=_integer("nx", lo=1), default=6, help="spheres per side of each layer [6]")
+    d.add_argument("--layers", type=_integer("layers", lo=1), default=8, help="number of layers [8]")
     d.add_argument("--precision", choices=["float32", "float64"], default="float32", help="[float32]")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
-    d.set_defaults(func=_demo)
+    d.set_defaults(func=_demo, saved=_demo_saved)
     b = sub.add_parser("bench", help="time the pour benchmark (spheres settling into a box)",
                        description="Run the pour benchmark (radius 1 mm spheres from a jittered lattice settling "
                                    "into an open box, dt 2.4e-5 s) after a warm-up, and print particle-steps per "
                                    "second, contacts per second, rebuilds and memory.")
-    b.add_argument("--particles", type=int, default=10_000,
+    b.add_argument("--particles", type=_integer("particles", lo=1), default=10_000,
                    help="1000, 10000, 50000, 100000 or 1000000 use the benchmark's lattices [10000]")
-    b.add_argument("--steps", type=int, default=15_000, help="timed steps [15000, the full pour]")
+    b.add_argument("--steps", type=_integer("steps", lo=1), default=15_000,
+                   help="timed steps [15000, the full pour]")
     b.add_argument("--precision", choices=["float32", "float64"], default="float32", help="[float32]")
-    b.add_argument("--device", default="cpu", help="Warp device, e.g. cpu or cuda:0 [cpu]")
+    b.add_argument("--device", type=_device, default="cpu", help="Warp device, e.g. cpu or cuda:0 [cpu]")
     b.add_argument("--json", action="store_true", help="print one JSON object")
-    b.add_argument("--profile", type=int, nargs="?", const=200, default=0, metavar="STEPS",
+    b.add_argument("--profile", type=_integer("profile", lo=0), nargs="?", const=200, default=0,
+                   metavar="STEPS",
                    help="also time each kernel over STEPS eager steps after the timed run [200]")
-    b.add_argument("--skin", type=float, default=None,
+    b.add_argument("--skin", type=_real("skin", lo=0.0), default=None,
                    help="neighbour-list skin [m]; 0 rebuilds the list every step [0.4 x radius]")
     b.add_argument("--no-graph", action="store_true", help="launch kernels one by one instead of a captured graph")
     b.add_argument("--scene", choices=["pour", "gas", "cluster"], default="pour",
@@ -104,19 +212,19 @@ def build_parser() -> argparse.ArgumentParser:
                         "cluster: frictional spheres colliding, no walls, no gravity [pour]")
     b.add_argument("--general", action="store_true",
                    help="compile the general kernels instead of the ones specialised to the scene")
-    b.set_defaults(func=_bench)
+    b.set_defaults(func=_bench, saved=_nothing_saved)
     v = sub.add_parser("validate", help="run the validation suite (Chung & Ooi tests 1-8, kinematics, energy, "
                                         "objectivity) and print measured vs reference",
                        description="Run every validation case in float64 (and again in float32, reported beside "
                                    "it, never failing), print the table of measured vs reference values, and exit "
                                    "non-zero if any checked row fails.")
     v.add_argument("--quick", action="store_true", help="smaller variants of every case (under a minute)")
-    v.add_argument("--json", metavar="PATH", help="write the rows and a summary as JSON")
-    v.add_argument("--report", metavar="DIR", help="write DIR/README.md and PNG plots (plots need matplotlib: "
-                                                   "pip install warp-dem[plot])")
+    v.add_argument("--json", metavar="PATH", type=_output_file, help="write the rows and a summary as JSON")
+    v.add_argument("--report", metavar="DIR", type=_output_dir,
+                   help="write DIR/README.md and PNG plots (plots need matplotlib: pip install warp-dem[plot])")
     v.add_argument("--no-float32", action="store_true", help="skip the float32 rerun")
     v.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    v.set_defaults(func=_validate)
+    v.set_defaults(func=_validate, saved=_files_saved("json", "report"))
     t = sub.add_parser("tradeoff", help="speed vs accuracy of the method choices (integrator, precision, damping, "
                                         "neighbour policy) over dt/t_R = 0.02-2",
                        description="Run single-contact (Chung & Ooi tests 1, 3, 4) and many-particle (pour, elastic "
@@ -124,19 +232,70 @@ def build_parser() -> argparse.ArgumentParser:
                                    "failed (by the run-time detectors), and write runs.csv, restitution_error.csv, "
                                    "summary.md and PNG charts (charts need matplotlib: pip install warp-dem[plot]).")
     t.add_argument("--quick", action="store_true", help="a handful of runs (under a minute)")
-    t.add_argument("--out", default="tradeoff", help="output directory [tradeoff]")
-    t.add_argument("--jobs", type=int, default=2, help="worker processes [2]")
+    t.add_argument("--out", type=_output_dir, default="tradeoff", help="output directory [tradeoff]")
+    t.add_argument("--jobs", type=_integer("jobs", lo=1), default=2, help="worker processes [2]")
     t.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    t.set_defaults(func=_tradeoff)
+    t.set_defaults(func=_tradeoff, saved=_files_saved("out"))
     return p
 
 
+def _exit_status(e: SystemExit) -> int:
+    return e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+
+
+class _Signals:
+    """While a command runs, SIGTERM unwinds like Ctrl-C (writers save, temporaries go); remembers which
+    signal came, for the exit status 128 + signal number."""
+
+    def __init__(self):
+        self.received, self.previous = [], None
+
+    def _handler(self, signum, frame):
+        self.received.append(signum)
+        raise KeyboardInterrupt
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():  # signal.signal works only there
+            self.previous = signal.signal(signal.SIGTERM, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        if self.previous is not None:
+            signal.signal(signal.SIGTERM, self.previous)
+        return False
+
+    def status(self) -> int:
+        return 128 + (self.received[-1] if self.received else signal.SIGINT)
+
+    def what(self) -> str:
+        return "terminated (SIGTERM)" if self.received else "interrupted (SIGINT)"
+
+
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    with _Signals() as signals:
+        return _run(argv, signals)
+
+
+def _run(argv, signals) -> int:
+    from .diagnostics import SimulationError
+
+    started, args, prog = time.time(), None, "warp-dem"
     try:
+        try:
+            args = build_parser().parse_args(argv)
+        except SystemExit as e:  # --help, --version, or a bad option (argparse has said why)
+            return _exit_status(e)
+        prog = f"warp-dem {args.command}"
         return args.func(args)
-    except ValueError as e:  # bad input: a clear message, no traceback
-        print(f"warp-dem {args.command}: error: {e}", file=sys.stderr)
+    except KeyboardInterrupt as e:  # Ctrl-C or SIGTERM: one line saying what is on disk
+        saved = args.saved(args, e, started) if args is not None else "nothing saved"
+        print(f"{prog}: {signals.what()}; {saved}", file=sys.stderr)
+        return signals.status()
+    except SimulationError as e:  # the run blew up: the message names particle, step and cause
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return 1
+    except (ValueError, TypeError, OSError) as e:  # bad input: a clear message, no traceback
+        print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
 
 

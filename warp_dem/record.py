@@ -1,12 +1,27 @@
 """Run a simulation and record it as a USD animation, frame by frame."""
 
+import math
 import sys
 import time
 
-import numpy as np
-
+from . import checks
 from .simulation import Simulation
-from .usd import UsdWriter
+from .usd import SUFFIXES, UsdWriter, writable_file
+
+
+class RecordInterrupted(KeyboardInterrupt):
+    """Ctrl-C (or a signal turned into it) stopped ``record``; every frame written was saved.
+
+    ``summary``: {"frames": frames in the file, "path", "simulated_seconds": time of the last saved frame
+    since the recording started, "time": the simulation clock at that frame, "fps": the file's rate}.
+    A KeyboardInterrupt, so code that only knows Ctrl-C still stops.
+    """
+
+    def __init__(self, summary: dict):
+        self.summary = summary
+        s = summary
+        super().__init__(f"interrupted: {s['frames']} frames (to t = {s['simulated_seconds']:.4g} s) "
+                         f"saved to {s['path']}" if s["frames"] else "interrupted before the first frame was saved")
 
 
 def _frame(sim: Simulation):
@@ -14,38 +29,106 @@ def _frame(sim: Simulation):
     return tuple(st.numpy(name) for name in ("positions", "orientations", "velocities", "angular_velocities"))
 
 
+def frame_plan(dt: float, duration: float, fps: float) -> tuple[int, int]:
+    """(steps per frame, frames after the first) for a recording of ``duration`` s at about ``fps``.
+
+    A frame must fall on a whole step, so the frame interval is steps_per_frame * dt, not 1/fps; the
+    file then plays at that true rate. The count is the nearest whole number of true intervals (so the
+    run ends within half a frame of ``duration``), at least one.
+    """
+    steps_per_frame = max(1, int(round(1.0 / (fps * dt))))
+    frames = max(1, int(round(duration / (steps_per_frame * dt))))
+    return steps_per_frame, frames
+
+
+class _Progress:
+    """A bar redrawn in place on a terminal; anywhere else (a log file, a CI pipe, where carriage returns
+    would pile up into one huge line) a plain line at most every ``every`` seconds, with an ETA."""
+
+    def __init__(self, total: int, stream=None, every: float = 5.0, clock=time.perf_counter):
+        self.stream = sys.stderr if stream is None else stream
+        isatty = getattr(self.stream, "isatty", None)
+        self.tty = bool(isatty and isatty())
+        self.total, self.every, self.clock = total, every, clock
+        self.start = self.last = clock()
+        self.drawn = False
+
+    def update(self, done: int, sim_time: float) -> None:
+        frac = done / self.total
+        now = self.clock()
+        eta = (now - self.start) * (1.0 - frac) / frac if frac > 0 else float("nan")
+        if self.tty:
+            bar = "#" * int(30 * frac)
+            self.stream.write(f"\r[{bar:<30}] {100 * frac:5.1f}%  t={sim_time:.3f} s  ETA {eta:4.0f} s")
+            self.drawn = True
+        elif now - self.last >= self.every:
+            self.last = now
+            self.stream.write(f"record: {100 * frac:.0f}% done, t={sim_time:.3f} s, ETA {eta:.0f} s\n")
+        else:
+            return
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.drawn:  # end the bar's line, also when interrupted, so the next message starts clean
+            self.stream.write("\n")
+            self.stream.flush()
+            self.drawn = False
+
+
 def record(sim: Simulation, path, duration: float, fps: float = 60.0, progress: bool = False) -> dict:
-    """Advance ``sim`` by ``duration`` seconds, writing a frame every 1/fps s (and at the start) to
-    ``path``; returns a summary with particles, steps, simulated and wall seconds, particle-steps/s."""
+    """Advance ``sim`` by about ``duration`` seconds, writing a frame every steps_per_frame = round(1/(fps
+    dt)) steps (and one at the start) to ``path`` (.usdc or .usda); the file's rate is the true one,
+    1/(steps_per_frame dt), so frame k is at k steps_per_frame dt after the start, exactly.
+
+    Returns a summary: particles, steps, simulated and wall seconds, particle-steps/s, frames, path, dt,
+    fps (the true rate) and requested_fps. Every argument is checked before the first step. Ctrl-C
+    raises ``RecordInterrupted`` (a KeyboardInterrupt) after saving every frame written so far.
+    """
+    if not isinstance(sim, Simulation):
+        raise TypeError(f"sim={sim!r} must be a warp_dem.Simulation, not {type(sim).__name__}")
+    duration = checks.real("duration", duration, lo=0.0, lo_open=True)
+    requested = checks.real("fps", fps, lo=0.0, lo_open=True)
+    progress = checks.flag("progress", progress)
+    path = writable_file("path", path, SUFFIXES)
+    steps_per_frame, frames = frame_plan(sim.dt, duration, requested)
+    interval = steps_per_frame * sim.dt
     scene = sim.scene
-    lo, hi = scene.bounds()
     planes = [(p.point, p.normal) for p in scene.planes]
-    frames = max(1, int(round(duration * fps)))
-    steps_per_frame = max(1, int(round(1.0 / (fps * sim.dt))))
-    wall = 0.0
-    steps0 = sim.steps
-    with UsdWriter(path, scene.radii, planes=planes, fps=fps, bounds=(lo, hi)) as writer:
-        writer.write_frame(*_frame(sim))
-        for k in range(frames):
-            t0 = time.perf_counter()
-            sim.step(steps_per_frame)
-            wall += time.perf_counter() - t0
+    steps0, time0, wall = sim.steps, sim.time, 0.0
+    bar = _Progress(frames) if progress else None
+    writer = None
+    try:
+        with UsdWriter(path, scene.radii, planes=planes, fps=1.0 / interval, bounds=scene.bounds()) as writer:
             writer.write_frame(*_frame(sim))
-            if progress:
-                done = (k + 1) / frames
-                bar = "#" * int(30 * done)
-                sys.stderr.write(f"\r[{bar:<30}] {100 * done:5.1f}%  t={sim.time:.3f} s")
-                sys.stderr.flush()
-    if progress:
-        sys.stderr.write("\n")
+            for k in range(frames):
+                t0 = time.perf_counter()
+                sim.step(steps_per_frame)
+                wall += time.perf_counter() - t0
+                writer.write_frame(*_frame(sim))
+                if bar:
+                    bar.update(k + 1, sim.time)
+    except KeyboardInterrupt as e:  # the writer's exit has saved every frame written
+        saved = writer.frames if writer is not None else 0
+        last = max(saved - 1, 0) * interval
+        raise RecordInterrupted({"frames": saved, "path": str(path), "simulated_seconds": last,
+                                 "time": time0 + last, "fps": 1.0 / interval}) from e
+    finally:
+        if bar:
+            bar.close()
     steps = sim.steps - steps0
     n = sim.model.num_particles
     return {"particles": n, "steps": steps, "simulated_seconds": steps * sim.dt, "wall_seconds": wall,
             "particle_steps_per_second": n * steps / wall if wall > 0 else float("nan"),
-            "frames": frames + 1, "path": str(path), "dt": sim.dt}
+            "frames": frames + 1, "path": str(path), "dt": sim.dt, "fps": 1.0 / interval,
+            "requested_fps": requested}
 
 
 def summary_line(s: dict) -> str:
+    rate = ""
+    if "fps" in s and abs(s["fps"] - s["requested_fps"]) > 1e-6 * s["requested_fps"]:
+        # Say so: a viewer will play the file at this rate, not at the one asked for.
+        rate = (f" at {s['fps']:.6g} fps ({s['requested_fps']:g} requested: "
+                f"{round(1.0 / (s['fps'] * s['dt']))} whole steps of {s['dt']:.3g} s per frame)")
     return (f"{s['particles']} particles, {s['steps']} steps, {s['simulated_seconds']:.3f} s simulated, "
             f"{s['wall_seconds']:.2f} s wall, {s['particle_steps_per_second']:.3g} particle-steps/s, "
-            f"{s['frames']} frames -> {s['path']}")
+            f"{s['frames']} frames{rate} -> {s['path']}")

@@ -3,20 +3,91 @@
 Units are SI (metres, seconds); time code = frame index. The stage lives in
 memory and is exported to a temporary file that is atomically renamed onto the
 target, so the file on disk is always a complete stage holding every frame
-saved so far, whenever the process dies. numpy in; no Warp dependency.
+saved so far, whenever the process dies. A run killed in the middle of a save
+(SIGKILL: no cleanup runs) can leave a temporary; the next writer for the same
+target removes it. numpy in; no Warp dependency.
 """
 
 import argparse
+import glob
 import os
+import re
+import tempfile
 from pathlib import Path
 
 import numpy as np
-from pxr import Gf, Sdf, Usd, UsdGeom, Vt
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
+
+from . import checks
 
 SUFFIXES = (".usdc", ".usda")
 PROTOTYPE_NAME = "Sphere"
 MARKER_CENTER, MARKER_RADIUS = (0.85, 0.0, 0.0), 0.3
 _REACH = MARKER_CENTER[0] + MARKER_RADIUS  # prototype bounding radius (marker pokes out)
+
+
+# Output paths, checked before a run starts (here, for UsdWriter, record and the command line alike),
+# so that a bad path fails in a second rather than after the simulation.
+
+def _as_path(name, value) -> Path:
+    if not isinstance(value, (str, os.PathLike)):
+        raise TypeError(f"{name}={value!r} must be a file path (str or os.PathLike), not {type(value).__name__}")
+    return Path(value)
+
+
+def _probe_writable(name, value, directory: Path) -> None:
+    """Create and delete a file in ``directory``: permission bits alone would say yes to root, and
+    nothing but trying tells a read-only mount or a pseudo-filesystem such as /proc."""
+    try:
+        fd, probe = tempfile.mkstemp(dir=directory, prefix=".warp-dem-write-test-")
+    except OSError as e:
+        raise PermissionError(f"{name}={os.fspath(value)!r}: cannot create files in directory "
+                              f"{os.fspath(directory)!r} ({e.strerror or e})") from None
+    os.close(fd)
+    os.unlink(probe)
+
+
+def _check_parent(name, value, p: Path) -> None:
+    parent = p.absolute().parent
+    if not parent.exists():
+        raise FileNotFoundError(f"{name}={os.fspath(value)!r}: directory {os.fspath(parent)!r} does not exist")
+    if not parent.is_dir():
+        raise NotADirectoryError(f"{name}={os.fspath(value)!r}: {os.fspath(parent)!r} is not a directory")
+    _probe_writable(name, value, parent)
+
+
+def writable_file(name, value, suffixes=None) -> Path:
+    """``value`` as a Path that a file can be written to: ending in one of ``suffixes`` (if given), not a
+    directory, in an existing, writable directory. TypeError for a non-path, ValueError for a wrong
+    suffix, OSError (FileNotFoundError, NotADirectoryError, ...) for the file system saying no."""
+    p = _as_path(name, value)
+    if suffixes and p.suffix not in suffixes:
+        raise ValueError(f"{name}={os.fspath(value)!r} must end in {' or '.join(suffixes)}")
+    if p.is_dir():
+        raise IsADirectoryError(f"{name}={os.fspath(value)!r} is a directory; allowed: a file name"
+                                + (f" ending in {' or '.join(suffixes)}" if suffixes else ""))
+    _check_parent(name, value, p)
+    return p
+
+
+def writable_dir(name, value) -> Path:
+    """``value`` as a Path of a writable directory: one that exists, or one that can be made in an existing,
+    writable parent (one level only: a typo in a parent should not create a tree)."""
+    p = _as_path(name, value)
+    if p.exists():
+        if not p.is_dir():
+            raise NotADirectoryError(f"{name}={os.fspath(value)!r} exists and is not a directory")
+        _probe_writable(name, value, p)
+    else:
+        _check_parent(name, value, p)
+    return p
+
+
+def _pxr_reason(e) -> str:
+    """The messages inside a Tf.ErrorException, without the C++ function, file and line around them."""
+    text = str(e)
+    reasons = re.findall(r" : '(.*)'\s*$", text, flags=re.MULTILINE)
+    return "; ".join(reasons) if reasons else " ".join(text.split())
 
 
 def _define_sphere_prototype(stage, path):
@@ -82,26 +153,24 @@ class UsdWriter:
     """
 
     def __init__(self, path, radii, planes=(), fps=60.0, save_every=10, bounds=None, up_axis="Z"):
-        self._path = Path(path)
-        if self._path.suffix not in SUFFIXES:
-            raise ValueError(f"path: {os.fspath(path)!r} must end in one of {SUFFIXES}")
-        radii = np.asarray(radii, dtype=np.float64)
+        self._path = writable_file("path", path, SUFFIXES)
+        radii = checks.real_array("radii", radii)  # rejects bools and strings that asarray would take
         if radii.ndim != 1 or radii.size == 0:
             raise ValueError(f"radii: expected shape (N,) with N >= 1, got {radii.shape}")
         bad = ~(np.isfinite(radii) & (radii > 0))
         if bad.any():
             i = int(np.argmax(bad))
             raise ValueError(f"radii: must be finite and > 0, radii[{i}] = {radii[i]}")
-        if not (np.isfinite(fps) and fps > 0):
-            raise ValueError(f"fps: must be finite and > 0, got {fps}")
-        if int(save_every) != save_every or save_every < 1:
-            raise ValueError(f"save_every: must be an integer >= 1, got {save_every}")
-        if up_axis not in ("Y", "Z"):
-            raise ValueError(f"up_axis: must be 'Y' or 'Z', got {up_axis!r}")
-        self._n, self._save_every = radii.size, int(save_every)
+        fps = checks.real("fps", fps, lo=0.0, lo_open=True)
+        save_every = checks.integer("save_every", save_every, lo=1)
+        checks.choice("up_axis", up_axis, ("Y", "Z"))
+        self._n, self._save_every = radii.size, save_every
         self._frames, self._saved_frames, self._closed = 0, -1, False
         self._reach = _REACH * radii  # (N,) m, for the instancer's extent
-        self._tmp = self._path.with_name(f".{self._path.stem}.tmp{self._path.suffix}")
+        # One fixed name per target, so that a run killed mid-save (SIGKILL: no finally runs) leaves a
+        # temporary that the next writer for the same target recognises and removes.
+        self._tmp = self._path.with_name(f".{self._path.name}.tmp{self._path.suffix}")
+        self._remove_leftovers()
 
         # In memory: the target file is only ever replaced whole (see _save).
         self._stage = stage = Usd.Stage.CreateInMemory()
@@ -124,6 +193,15 @@ class UsdWriter:
                        pi.CreateVelocitiesAttr(), pi.CreateAngularVelocitiesAttr(),
                        pi.CreateExtentAttr())
         self._define_walls(planes, bounds)
+
+    def _remove_leftovers(self):
+        """Delete the temporaries of an earlier writer for this target that was killed while saving: ours,
+        and the one USD's Export writes first (TfSafeOutputFile: our name's stem + '.' + 6 characters)."""
+        stale = [self._tmp] + [Path(p) for p in glob.glob(os.path.join(
+            glob.escape(str(self._tmp.parent)), glob.escape(self._tmp.stem) + ".??????"))]
+        for p in stale:
+            if p.is_file():
+                p.unlink(missing_ok=True)
 
     def _define_walls(self, planes, bounds):
         if bounds is None:
@@ -169,11 +247,16 @@ class UsdWriter:
         t = Usd.TimeCode(self._frames)
         lo, hi = (x - self._reach[:, None]).min(axis=0), (x + self._reach[:, None]).max(axis=0)
         pos, ori, vel, ang, ext = self._attrs
-        pos.Set(Vt.Vec3fArray.FromNumpy(x.astype(np.float32)), t)
-        ori.Set(Vt.QuathArray.FromNumpy(q.astype(np.float16)), t)  # same xyzw layout
-        vel.Set(Vt.Vec3fArray.FromNumpy(v.astype(np.float32)), t)
-        ang.Set(Vt.Vec3fArray.FromNumpy(np.degrees(w).astype(np.float32)), t)
-        ext.Set(Vt.Vec3fArray.FromNumpy(np.array([lo, hi], np.float32)), t)
+        try:
+            pos.Set(Vt.Vec3fArray.FromNumpy(x.astype(np.float32)), t)
+            ori.Set(Vt.QuathArray.FromNumpy(q.astype(np.float16)), t)  # same xyzw layout
+            vel.Set(Vt.Vec3fArray.FromNumpy(v.astype(np.float32)), t)
+            ang.Set(Vt.Vec3fArray.FromNumpy(np.degrees(w).astype(np.float32)), t)
+            ext.Set(Vt.Vec3fArray.FromNumpy(np.array([lo, hi], np.float32)), t)
+        except BaseException:  # Ctrl-C between two Sets: no half-authored frame reaches the file
+            for attr in self._attrs:
+                attr.ClearAtTime(t)
+            raise
         self._frames += 1
         if self._frames == 1 or self._frames % self._save_every == 0:
             self._save()  # the first frame too, so the file exists early
@@ -183,7 +266,11 @@ class UsdWriter:
         """Export to a temp file in the same directory, flush it, then rename it onto the target."""
         self._stage.SetEndTimeCode(float(max(self._frames - 1, 0)))
         try:
-            if not self._stage.GetRootLayer().Export(str(self._tmp)):  # suffix picks the format
+            try:
+                ok = self._stage.GetRootLayer().Export(str(self._tmp))  # suffix picks the format
+            except Tf.ErrorException as e:
+                raise OSError(f"could not write {str(self._tmp)!r}: {_pxr_reason(e)}") from None
+            if not ok:
                 raise OSError(f"could not write {str(self._tmp)!r}")
             with open(self._tmp, "rb") as f:
                 os.fsync(f.fileno())  # data on disk before the rename, or a power cut can leave it empty
@@ -214,16 +301,34 @@ class UsdWriter:
         return False
 
 
+def _open_stage(path):
+    """The stage in file ``path``, read from disk; OSError or ValueError naming the path, never pxr's
+    own exception (its text is C++ function names and source lines)."""
+    p = _as_path("path", path)
+    name = os.fspath(path)
+    if not p.exists():
+        raise FileNotFoundError(f"path={name!r}: no such file")
+    if p.is_dir():
+        raise IsADirectoryError(f"path={name!r} is a directory, not a USD file")
+    if p.stat().st_size == 0:  # what a run killed before its first save would leave, were saves not atomic
+        raise ValueError(f"path={name!r} is empty (0 bytes), not a USD file")
+    try:
+        # Stage.Open would return a layer still open elsewhere (stale while a run is saving); read the disk.
+        layer = Sdf.Layer.OpenAsAnonymous(name)
+        stage = Usd.Stage.Open(layer) if layer is not None else None
+    except Tf.ErrorException as e:
+        raise ValueError(f"path={name!r} is not a readable USD file: {_pxr_reason(e)}") from None
+    if stage is None:
+        raise ValueError(f"path={name!r} is not a readable USD file")
+    return stage
+
+
 def read_usd(path):
     """Read a file written by UsdWriter back into numpy arrays (SI units, rad/s, xyzw quaternions)."""
-    # Stage.Open would return a layer still open elsewhere (stale while a run is saving); read the disk.
-    layer = Sdf.Layer.OpenAsAnonymous(os.fspath(path))
-    if layer is None:
-        raise OSError(f"could not open {os.fspath(path)!r}")
-    stage = Usd.Stage.Open(layer)
+    stage = _open_stage(path)
     pi = next((UsdGeom.PointInstancer(p) for p in stage.Traverse() if p.IsA(UsdGeom.PointInstancer)), None)
     if pi is None:
-        raise ValueError(f"path: {os.fspath(path)!r} holds no PointInstancer")
+        raise ValueError(f"path={os.fspath(path)!r} holds no PointInstancer")
     times = pi.GetPositionsAttr().GetTimeSamples()
     ids = np.asarray(pi.GetIdsAttr().Get(), np.int64)
 
