@@ -43,7 +43,7 @@ class SimulationError(RuntimeError):
 
 
 def check(status: np.ndarray, capacity: int, dt: float, rayleigh_time: float, max_overlap: float,
-          order: np.ndarray, peak_overlap: tuple[float, float] | None = None) -> None:
+          order: np.ndarray, peak_overlap: tuple[float, float] | None = None, on_course=None) -> None:
     """Raise ``SimulationError`` with a diagnostic if the status word reports a problem. Every flagged
     condition is listed (the first in time is not known per condition: the step is the first of any);
     each names one particle that raised it (the highest internal index), by its scene id ``order[k]``.
@@ -52,7 +52,8 @@ def check(status: np.ndarray, capacity: int, dt: float, rayleigh_time: float, ma
     overlaps that follow are its consequence, not a time-step problem. ``peak_overlap``: (the Hertz peak
     overlap, as a fraction of the radius, expected at ``speed`` [m/s], the fastest impact the scene can
     produce); when it is above ``max_overlap`` an overlap is physical (too soft a material), and
-    lowering dt would not help.
+    lowering dt would not help. ``on_course(k)``: the internal indices of the spheres that particle k
+    sweeps through in one step (named beside a sphere that outruns its radius).
     """
     def who(slot):
         return int(order[status[slot] - 1])
@@ -67,8 +68,11 @@ def check(status: np.ndarray, capacity: int, dt: float, rayleigh_time: float, ma
     if status[STRIDE_PARTICLE]:
         causes.append("tunnelling")
         ids.append(who(STRIDE_PARTICLE))
-        found.append(f"particle {ids[-1]} moves more than its own radius in one step (it can pass through "
-                     "another sphere unseen)")
+        hit = [int(order[j]) for j in on_course(status[STRIDE_PARTICLE] - 1)] if on_course else []
+        ids += hit
+        found.append(f"particle {ids[-1 - len(hit)]} moves more than its own radius in one step (it can pass "
+                     + (f"through sphere{'s' if len(hit) > 1 else ''} {', '.join(map(str, hit))} unseen: they are on "
+                        "its course)" if hit else "through another sphere unseen)"))
     if status[OVERLAP_PARTICLE]:
         causes.append("overlap")
         ids.append(who(OVERLAP_PARTICLE))

@@ -269,9 +269,24 @@ class Simulation:
                 self.contacts.capacity:
             raise ValueError(self._initial_overlaps())
         dg.check(status, self.contacts.capacity, self.dt, self.rayleigh_time, self.max_overlap, self.order,
-                 self._peak_overlap)
+                 self._peak_overlap, self._on_course)
         if not initial:
             self._check_energy(block)
+
+    def _on_course(self, k: int, most: int = 3) -> list[int]:
+        """Internal indices of the spheres (at most ``most``, nearest first) that sphere k's straight
+        relative path over one step, at the current velocities, passes within touching distance of: a
+        swept test on the host, run only to explain an error."""
+        x = self.state.positions.numpy().astype(np.float64)
+        v = self.state.velocities.numpy().astype(np.float64)
+        r = self.model.radius_np
+        d = x - x[k]  # where each sphere is relative to k; it moves by -(v_j - v_k) dt relative to k
+        step = (v[k] - v) * self.dt
+        s = np.clip(np.sum(d * step, 1) / np.maximum(np.sum(step * step, 1), 1e-300), 0.0, 1.0)
+        gap = np.linalg.norm(d - s[:, None] * step, axis=1) - r - r[k]
+        gap[k] = np.inf
+        hit = np.flatnonzero(gap < 0.0)
+        return hit[np.argsort(np.linalg.norm(d[hit], axis=1))][:most].tolist()
 
     def _initial_overlaps(self) -> str:
         """Name the spheres (scene ids) that start too deep in a neighbour or a wall, or at one centre."""
