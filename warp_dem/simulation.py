@@ -58,19 +58,18 @@ def _check_options(scene, dt, device, skin, max_neighbors, max_overlap, check_ev
     return ck.device("Simulation: device", device)
 
 
-def _check_capacity(max_neighbors: int, n: int, bytes_per_slot: int, device) -> None:
-    """The slots must be indexable with int32 and fit in the device's memory."""
+def _check_capacity(max_neighbors: int, n: int, bytes_per_slot: int, device, most_useful: int) -> None:
+    """The slots must be indexable with int32 and fit in the device's memory; and a request beyond
+    ``most_useful`` (more partners than can fit around a sphere) that costs over 1 GiB is a mistake
+    whatever the machine, so it is refused everywhere, not only where memory runs out."""
     slots = n * max_neighbors
     need = slots * bytes_per_slot
-    if device.is_cuda:
-        have = device.total_memory
-    else:
-        have = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    if slots >= 2**31 or need > have:
+    have = device.total_memory if device.is_cuda else os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    if slots >= 2**31 or need > have or (max_neighbors > most_useful and need > 2**30):
         raise ValueError(f"Simulation: max_neighbors={max_neighbors} is too large for {n} particles: "
-                         f"{slots} slots would need {need / 1e9:.3g} GB (this device has {have / 1e9:.3g} GB"
-                         f"{'' if slots < 2**31 else ', and slots are indexed with int32: at most 2^31 - 1'}); "
-                         "allowed: max_neighbors x particles < 2^31 and within memory")
+                         f"{slots} slots would need {need / 1e9:.3g} GB (this device has {have / 1e9:.3g} GB), and "
+                         f"no sphere here can have more than {most_useful} candidate neighbours; allowed: at most "
+                         f"{most_useful} (or any value that costs under 1 GiB), max_neighbors x particles < 2^31")
 
 
 def _check_dt(dt: float, np_scalar, source: str) -> float:
@@ -148,8 +147,12 @@ class Simulation:
         if max_neighbors is None:
             max_neighbors = 16 if ratio < 1.05 else int(min(16 * np.ceil(ratio) ** 2, 256))
         vec_bytes = 3 * np.dtype(np_s).itemsize
+        # by volume, the most spheres of the smallest radius (shrunk by the allowed overlap) whose centres
+        # fit within reach + skin of the largest one
+        shrunk = (1.0 - min(max_overlap, 0.5)) * m.radius_min
+        most = int(np.ceil(((2.0 * m.radius_max + self.skin + m.radius_min) / shrunk) ** 3))
         _check_capacity(int(max_neighbors), m.num_particles,
-                        4 + vec_bytes * (int(f.friction) + int(f.rolling_history)), self.device)
+                        4 + vec_bytes * (int(f.friction) + int(f.rolling_history)), self.device, max(most, 1))
         self.contacts = Contacts(m, self.skin, max_neighbors, self.dt, float(max_overlap))
         self.contacts.size_grid(scene.positions)
         self.max_overlap = float(max_overlap)
@@ -280,6 +283,10 @@ class Simulation:
         x = self.state.positions.numpy().astype(np.float64)
         v = self.state.velocities.numpy().astype(np.float64)
         r = self.model.radius_np
+        with np.errstate(invalid="ignore", over="ignore"):  # a blown-up state may hold inf and NaN
+            return self._swept(k, x, v, r, most)
+
+    def _swept(self, k, x, v, r, most):
         d = x - x[k]  # where each sphere is relative to k; it moves by -(v_j - v_k) dt relative to k
         step = (v[k] - v) * self.dt
         s = np.clip(np.sum(d * step, 1) / np.maximum(np.sum(step * step, 1), 1e-300), 0.0, 1.0)
