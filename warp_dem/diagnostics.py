@@ -113,6 +113,42 @@ def check(status: np.ndarray, capacity: int, dt: float, rayleigh_time: float, ma
     raise SimulationError(f"at step {step}: " + "; ".join(found) + f"; {hint}", step, ids, causes)
 
 
+def on_course(x: np.ndarray, v: np.ndarray, radius: np.ndarray, dt: float, k: int, most: int = 3) -> list[int]:
+    """Indices of the spheres (at most ``most``, nearest first) that sphere k's straight path relative to
+    each of them over one step of ``dt`` passes within touching distance of: a host-side swept test,
+    run only to explain an error (positions x (N,3) m, velocities v (N,3) m/s)."""
+    with np.errstate(invalid="ignore", over="ignore"):  # a blown-up state may hold inf and NaN
+        d = x - x[k]  # each sphere relative to k; over the step it moves by (v_j - v_k) dt
+        step = (v[k] - v) * dt
+        s = np.clip(np.sum(d * step, 1) / np.maximum(np.sum(step * step, 1), 1e-300), 0.0, 1.0)
+        gap = np.linalg.norm(d - s[:, None] * step, axis=1) - radius - radius[k]
+        gap[k] = np.inf
+        hit = np.flatnonzero(gap < 0.0)
+        return hit[np.argsort(np.linalg.norm(d[hit], axis=1))][:most].tolist()
+
+
+def initial_overlaps(x: np.ndarray, radius: np.ndarray, pairs, planes, order: np.ndarray, limit: float) -> str:
+    """A message naming (by scene id ``order[k]``) the spheres that start deeper than ``limit`` of the
+    smaller radius in a neighbour (``pairs``: the listed touching (i, j)) or a plane (point, normal), or at
+    one centre."""
+    i, j = pairs
+    dist = np.linalg.norm(x[i] - x[j], axis=1)
+    deep = radius[i] + radius[j] - dist > limit * np.minimum(radius[i], radius[j])
+    found = []
+    for a, b, d in zip(i[deep], j[deep], dist[deep]):
+        depth = (radius[a] + radius[b] - d) / min(radius[a], radius[b])
+        a, b = sorted((int(order[a]), int(order[b])))
+        found.append(f"spheres {a} and {b} are at the same centre" if d == 0.0 else
+                     f"spheres {a} and {b} overlap by {depth:.3g} of the smaller radius")
+    for k, (point, normal) in enumerate(planes):
+        h = (x - point) @ normal
+        for a in np.flatnonzero(radius - h > limit * radius):
+            found.append(f"sphere {int(order[a])} {'has its centre behind' if h[a] < 0 else 'overlaps'} plane {k}")
+    listed = "; ".join(found[:5]) + (f"; and {len(found) - 5} more" if len(found) > 5 else "")
+    return (f"positions: {listed} (allowed: overlaps up to max_overlap={limit} of the smaller radius, no two "
+            "spheres at one centre, centres in front of every plane)")
+
+
 @functools.cache
 def make_energy_kernel(scalar):
     """Kinetic (translation + spin) plus gravitational energy, summed in float64 on the device."""

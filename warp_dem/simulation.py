@@ -268,53 +268,22 @@ class Simulation:
     def _check(self, initial: bool = False, block: int = 0) -> None:
         """Read the device status word (once per ``check_every`` steps) and the energy budget."""
         status = self.status.numpy()
-        if initial and (status[dg.OVERLAP_PARTICLE] or status[dg.WALL_PARTICLE]) and status[dg.OVERFLOW_COUNT] <= \
-                self.contacts.capacity:
-            raise ValueError(self._initial_overlaps())
+        overflow = status[dg.OVERFLOW_COUNT] > self.contacts.capacity  # reported as such by dg.check
+        if initial and (status[dg.OVERLAP_PARTICLE] or status[dg.WALL_PARTICLE]) and not overflow:
+            x = self.state.positions.numpy().astype(np.float64)
+            planes = [(p.point, p.normal) for p in self._scene.planes]
+            raise ValueError(dg.initial_overlaps(x, self.model.radius_np, self.contacts.touching_pairs(x), planes,
+                                                 self.order, self.max_overlap))
         dg.check(status, self.contacts.capacity, self.dt, self.rayleigh_time, self.max_overlap, self.order,
                  self._peak_overlap, self._on_course)
         if not initial:
             self._check_energy(block)
 
-    def _on_course(self, k: int, most: int = 3) -> list[int]:
-        """Internal indices of the spheres (at most ``most``, nearest first) that sphere k's straight
-        relative path over one step, at the current velocities, passes within touching distance of: a
-        swept test on the host, run only to explain an error."""
-        x = self.state.positions.numpy().astype(np.float64)
-        v = self.state.velocities.numpy().astype(np.float64)
-        r = self.model.radius_np
-        with np.errstate(invalid="ignore", over="ignore"):  # a blown-up state may hold inf and NaN
-            return self._swept(k, x, v, r, most)
-
-    def _swept(self, k, x, v, r, most):
-        d = x - x[k]  # where each sphere is relative to k; it moves by -(v_j - v_k) dt relative to k
-        step = (v[k] - v) * self.dt
-        s = np.clip(np.sum(d * step, 1) / np.maximum(np.sum(step * step, 1), 1e-300), 0.0, 1.0)
-        gap = np.linalg.norm(d - s[:, None] * step, axis=1) - r - r[k]
-        gap[k] = np.inf
-        hit = np.flatnonzero(gap < 0.0)
-        return hit[np.argsort(np.linalg.norm(d[hit], axis=1))][:most].tolist()
-
-    def _initial_overlaps(self) -> str:
-        """Name the spheres (scene ids) that start too deep in a neighbour or a wall, or at one centre."""
-        x = self.state.positions.numpy().astype(np.float64)
-        r, order, limit = self.model.radius_np, self.order, self.max_overlap
-        i, j = self.contacts.touching_pairs(x)
-        dist = np.linalg.norm(x[i] - x[j], axis=1)
-        deep = r[i] + r[j] - dist > limit * np.minimum(r[i], r[j])
-        found = []
-        for a, b, d in zip(i[deep], j[deep], dist[deep]):
-            depth = (r[a] + r[b] - d) / min(r[a], r[b])
-            a, b = sorted((int(order[a]), int(order[b])))
-            found.append(f"spheres {a} and {b} are at the same centre" if d == 0.0 else
-                         f"spheres {a} and {b} overlap by {depth:.3g} of the smaller radius")
-        for k, p in enumerate(self._scene.planes):
-            h = (x - p.point) @ p.normal
-            for a in np.flatnonzero(r - h > limit * r):
-                found.append(f"sphere {int(order[a])} {'has its centre behind' if h[a] < 0 else 'overlaps'} plane {k}")
-        listed = "; ".join(found[:5]) + (f"; and {len(found) - 5} more" if len(found) > 5 else "")
-        return (f"positions: {listed} (allowed: overlaps up to max_overlap={limit} of the smaller radius, no two "
-                "spheres at one centre, centres in front of every plane)")
+    def _on_course(self, k: int) -> list[int]:
+        """Internal indices of the spheres on sphere k's course over one step (see dg.on_course)."""
+        st = self.state
+        return dg.on_course(st.positions.numpy().astype(np.float64), st.velocities.numpy().astype(np.float64),
+                            self.model.radius_np, self.dt, k)
 
     def mechanical_energy(self) -> float:
         """Kinetic plus gravitational energy [J] (potential zero at the origin), reduced on the device."""
@@ -353,8 +322,8 @@ class Simulation:
         noise = float(np.sum(m.mass_np) * g * 1e3 * eps * size)
         # the elastic energy the precision cannot resolve: every contact a sphere can have (6 neighbours,
         # 3 walls) at an overlap of a few rounding steps of its position, W = 8/15 E* sqrt(R*) delta^(5/2).
-        # Round-off alone moves that much energy in and out of a packing at rest (in float32 an FCC block
-        # without gravity holds about 1e-14 J in all: its noise would read as a runaway)
+        # Round-off alone moves that much energy in and out of a packing at rest: 256 touching float32
+        # spheres of 1 mm without gravity gained 2.5e-16 J, 1.5x the energy scale, a false runaway)
         youngs = max(c.youngs for row in m.pairs + m.wall_pairs for c in row)
         contacts = m.num_particles * (6 + min(m.num_planes, 3))
         resolution = contacts * 8.0 / 15.0 * youngs * np.sqrt(m.radius_max) * (4.0 * eps * size) ** 2.5
