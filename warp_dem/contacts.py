@@ -115,7 +115,8 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
         particle_radius: wp.array(dtype=scalar),  # (N,) m
         radius_max: scalar,  # m
         skin: scalar,  # m
-        closing_rate: scalar,  # max_overlap / dt [1/s]: a pair may close max_overlap x the smaller radius per step
+        inv_dt: scalar,  # 1/s
+        max_overlap: scalar,  # a pair may close by this fraction of the smaller radius per step
         capacity: int,  # K, slots per particle
         neighbor_count: wp.array(dtype=wp.int32),  # (N,) updated in place
         neighbor_partner: wp.array(dtype=wp.int32),  # (N*K,)
@@ -184,14 +185,18 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
                                     n += 1
         neighbor_count[i] = n
         position_at_build[i] = x
-        # tunnelling: a pair that closes more than max_overlap of the smaller radius in one step can
-        # pass through itself between two steps unseen, or start its contact far too deep. A sphere
-        # that moves over half the skin per step forces a rebuild every step, so the fast ones are
-        # checked here at every step, against every partner within reach + skin.
+        # Tunnelling. A pair that closes by more than max_overlap of the smaller radius in one step can
+        # pass through itself between two steps unseen, or start its contact far too deep; a sphere that
+        # moves more than its radius in one step can jump through one that is not yet listed. A sphere
+        # moving over half the skin per step forces a rebuild every step, so the fast ones are checked
+        # here at every step (and the force pass pays nothing for it).
         v = velocities[i]
+        if wp.length_sq(v) > (ri * inv_dt) * (ri * inv_dt):
+            wp.atomic_max(status, dg.STRIDE_PARTICLE, i + 1)
+            wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
         for k in range(wp.min(n, capacity)):
             j = neighbor_partner[base + k]
-            limit = closing_rate * wp.min(ri, particle_radius[j])  # m/s
+            limit = max_overlap * wp.min(ri, particle_radius[j]) * inv_dt  # m/s
             if wp.length_sq(velocities[j] - v) > limit * limit:
                 if wp.atomic_max(status, dg.TUNNEL_PARTICLE, i + 1) < i + 1:
                     status[dg.TUNNEL_PARTNER] = j + 1  # diagnostic only: on a GPU a race may pair it wrongly
@@ -241,7 +246,7 @@ class Contacts:
     def __init__(self, model: Model, skin: float, capacity: int, dt: float, max_overlap: float):
         f, n, dev = model.features, model.num_particles, model.device
         self.model, self.capacity, self.skin = model, int(capacity), float(skin)
-        self.closing_rate = float(max_overlap) / float(dt)  # 1/s, see build_neighbors
+        self.inv_dt, self.max_overlap = 1.0 / float(dt), float(max_overlap)  # for the tunnelling check
         k = self.capacity
         self.neighbor_count = wp.zeros(n, dtype=wp.int32, device=dev)  # (N,) candidates of i (j > i)
         self.neighbor_partner = wp.zeros(n * k, dtype=wp.int32, device=dev)  # (N*K,) partner index j
@@ -284,7 +289,8 @@ class Contacts:
                   outputs=[self.cell_position, self.cell_particle, self.cell_first, status])
         wp.launch(self._kernel, dim=m.num_particles, device=m.device,
                   inputs=[self.cell_position, self.cell_particle, self.cell_first, *cells, positions, velocities,
-                          m.particle_radius, s(m.radius_max), s(self.skin), s(self.closing_rate), self.capacity],
+                          m.particle_radius, s(m.radius_max), s(self.skin), s(self.inv_dt), s(self.max_overlap),
+                          self.capacity],
                   outputs=[self.neighbor_count, self.neighbor_partner, self.contact_history, self.contact_rolling,
                            self.position_at_build, status])
 

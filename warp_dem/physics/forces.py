@@ -71,11 +71,6 @@ def make_force_kernel(features: Features):
             w_d = angular_velocities_predicted[i]
         ri = particle_radius[i]
         mi = particle_mass[i]
-        # a sphere that moves more than its radius in one step can jump through another one between two
-        # list builds unseen (the build checks each listed pair more finely: contacts.build_neighbors)
-        if wp.length_sq(v) * dt * dt > ri * ri:
-            wp.atomic_max(status, dg.STRIDE_PARTICLE, i + 1)
-            wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
         row = particle_material[i] * num_materials
         c = pair_constants[0]  # the only row of a one-material scene
         f_i = vec3(zero, zero, zero)
