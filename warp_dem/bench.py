@@ -12,6 +12,7 @@ import time
 import numpy as np
 import warp as wp
 
+from .files import atomic_path
 from .scenes.pour import POUR_DT, POUR_STEPS, benchmark_scene, pour_lattice
 from .simulation import Simulation
 
@@ -191,7 +192,8 @@ def scaling_report(json_paths, png_path=None) -> str:
         ax.grid(True, which="both", alpha=0.3)
         ax.legend()
         fig.tight_layout()
-        fig.savefig(png_path)
+        with atomic_path(png_path) as tmp:
+            fig.savefig(tmp)
     return "\n".join(lines)
 
 

@@ -25,6 +25,7 @@ import platform
 import sys
 import time
 
+from ..files import write_text
 from .plan import ALL_METHODS, BENCHMARKS, TOLERANCES, Method, RunSpec, full_sweep, quick_sweep
 from .sweep import COLUMNS, build_rows, execute, read_csv, write_csv
 
@@ -71,7 +72,6 @@ def write_outputs(rows, refs, meta, out, plots: bool = True) -> list[str]:
     if not names:
         meta["plot_note"] = charts.PLOT_NOTE
     files += names
-    with open(os.path.join(out, "summary.md"), "w") as fh:
-        fh.write(report.summary_markdown(rows, refs, meta))
+    write_text(os.path.join(out, "summary.md"), report.summary_markdown(rows, refs, meta))
     files.append("summary.md")
     return files

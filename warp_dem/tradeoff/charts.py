@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 
+from ..files import atomic_path
 from .plan import BENCHMARKS, TOLERANCES
 from .report import SHORT, by_method
 
@@ -56,7 +57,8 @@ def _finish_figure(plt, fig, axes, used, title, path) -> None:
         ax.axis("off")
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
 
 
@@ -183,7 +185,8 @@ def cost_bars(rows, path, benchmark="packing", dt_target=0.2) -> bool:
     ax.set(xlabel="particle-steps per CPU second", title=f"Cost of the {SHORT[benchmark]} near dt = {dt_target} t_R")
     ax.grid(True, axis="x", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return True
 

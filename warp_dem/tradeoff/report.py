@@ -6,6 +6,7 @@ import csv
 import math
 from collections import Counter, defaultdict
 
+from ..files import atomic_path
 from .plan import (ALL_METHODS, BASELINE, BENCHMARKS, ENERGY_GAIN_E, ENERGY_GAIN_GAS, PACKING_NOTE, TOLERANCES,
                    Method)
 
@@ -230,7 +231,7 @@ def write_restitution_csv(rows, path) -> int:
             "mean_abs_error", "mean_signed_error", "classification", "reason"]
     sel = sorted((r for r in rows if r["benchmark"] == "restitution"),
                  key=lambda r: (method_of(r), r["dt_over_tR"]))
-    with open(path, "w", newline="") as fh:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(cols)
         for r in sel:

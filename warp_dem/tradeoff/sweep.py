@@ -16,6 +16,7 @@ from concurrent.futures.process import BrokenProcessPool
 
 import numpy as np
 
+from ..files import atomic_path
 from .plan import ENERGY_GAIN_E, ENERGY_GAIN_GAS, REFERENCE, TOLERANCES, RunSpec
 
 COLUMNS = ("benchmark", "integrator", "precision", "damping", "neighbours", "dt_over_tR", "dt_s", "error",
@@ -174,7 +175,7 @@ def _fmt(v):
 
 
 def write_csv(rows: list[dict], path) -> None:
-    with open(path, "w", newline="") as fh:
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=COLUMNS)
         w.writeheader()
         for r in rows:

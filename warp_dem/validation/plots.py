@@ -13,12 +13,15 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from ..files import atomic_path  # noqa: E402
+
 DPI = 90
 
 
 def _save(fig, d, name):
     fig.tight_layout()
-    fig.savefig(d / name, dpi=DPI)
+    with atomic_path(d / name) as tmp:
+        fig.savefig(tmp, dpi=DPI)
     plt.close(fig)
     return name
 

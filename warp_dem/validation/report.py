@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..files import write_text
 from .rows import error, is_hard
 from .suite import fmt, result_text, table_cells, tolerance_text
 
@@ -133,6 +134,6 @@ def write_report(result: dict, directory) -> list[str]:
             messages.append(f"wrote {d / name}")
         messages += failures
         note = "\n".join(f"* {f}" for f in failures)
-    (d / "README.md").write_text(markdown(result, figures, note) + "\n")
+    write_text(d / "README.md", markdown(result, figures, note) + "\n")
     messages.append(f"wrote {d / 'README.md'}")
     return messages

@@ -18,6 +18,7 @@ import traceback
 from dataclasses import dataclass, replace
 from datetime import datetime, timezone
 
+from ..files import write_text
 from .rows import check, error, is_hard
 
 
@@ -273,4 +274,4 @@ def write_json(result: dict, path) -> None:
     p = Path(path)
     if p.parent and not p.parent.exists():
         p.parent.mkdir(parents=True)
-    p.write_text(to_json(result) + "\n")
+    write_text(p, to_json(result) + "\n")
