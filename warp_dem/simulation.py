@@ -268,12 +268,14 @@ class Simulation:
     def _check(self, initial: bool = False, block: int = 0) -> None:
         """Read the device status word (once per ``check_every`` steps) and the energy budget."""
         status = self.status.numpy()
-        overflow = status[dg.OVERFLOW_COUNT] > self.contacts.capacity  # reported as such by dg.check
-        if initial and (status[dg.OVERLAP_PARTICLE] or status[dg.WALL_PARTICLE]) and not overflow:
+        if initial and status[dg.OVERFLOW_COUNT] <= self.contacts.capacity:  # else dg.check names the overflow
             x = self.state.positions.numpy().astype(np.float64)
-            planes = [(p.point, p.normal) for p in self._scene.planes]
-            raise ValueError(dg.initial_overlaps(x, self.model.radius_np, self.contacts.touching_pairs(x), planes,
-                                                 self.order, self.max_overlap))
+            i, j = pairs = self.contacts.touching_pairs(x)
+            coincident = np.any(np.all(x[i] == x[j], axis=1))  # the force pass has no normal for these
+            if coincident or status[dg.OVERLAP_PARTICLE] or status[dg.WALL_PARTICLE]:
+                planes = [(p.point, p.normal) for p in self._scene.planes]
+                raise ValueError(dg.initial_overlaps(x, self.model.radius_np, pairs, planes, self.order,
+                                                     self.max_overlap))
         dg.check(status, self.contacts.capacity, self.dt, self.rayleigh_time, self.max_overlap, self.order,
                  self._peak_overlap, self._on_course)
         if not initial:

@@ -83,10 +83,9 @@ def make_force_kernel(features: Features):
             reach = ri + rj
             dist_sq = wp.length_sq(d)
             if dist_sq >= reach * reach or dist_sq <= zero:
-                if dist_sq <= zero:  # coincident centres: no normal to push them apart along
-                    wp.atomic_max(status, dg.OVERLAP_PARTICLE, i + 1)
-                    wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
-                # not touching: the contact's history ends (written only if there is one, to save stores)
+                # not touching: the contact's history ends (written only if there is one, to save stores).
+                # Coincident centres (no normal to push along) are rejected when the simulation is built;
+                # later, a pair can only get there through a deep overlap or a tunnelling step, both stops
                 if wp.static(friction):
                     if wp.length_sq(contact_history[base + k]) > zero:
                         contact_history[base + k] = xi_zero
