@@ -342,6 +342,66 @@ class Simulation:
                 f"{self.steps}; fastest particle {self.order[int(np.argmax(v))]} at {v.max():.3g} m/s; likely cause: dt="
                 f"{self.dt:.3g} s is too large (dt/t_R = {self.dt / self.rayleigh_time:.3g}); lower dt")
 
+    # --- particles by id ------------------------------------------------------------------------
+    SETTABLE = ("positions", "velocities", "angular_velocities")
+    GETTABLE = SETTABLE + ("orientations", "forces", "torques", "radii", "material")
+
+    def ids(self) -> np.ndarray:
+        """The particle ids, increasing (int64): the rows of ``get``. A sphere's id is its index in the
+        order the scene added it; ids never change. (The Warp arrays ``state.positions`` etc. are in
+        storage order, an internal detail; ``state.particle_id`` gives the id in each slot.)"""
+        return np.arange(self.model.num_particles, dtype=np.int64)
+
+    def get(self, name: str) -> np.ndarray:
+        """A NumPy copy of a per-particle quantity, row k for ``ids()[k]``: positions [m], velocities
+        [m/s], angular_velocities [rad/s], orientations (x, y, z, w), forces [N] and torques [N m] of the
+        last force pass, radii [m], material (index into ``scene.materials``)."""
+        ck.choice("get: name", name, self.GETTABLE)
+        if name == "radii":
+            return self.scene.radii.copy()
+        if name == "material":
+            return self.scene.material_index.copy()
+        return self.state.numpy(name)
+
+    def set(self, name: str, values) -> None:
+        """Write positions [m], velocities [m/s] or angular_velocities [rad/s] of every particle, rows in
+        ``ids()`` order, between steps. Checked like the scene's input; new positions rebuild the
+        neighbour list and recompute the forces there (tangential springs take that pass's increment),
+        and are refused, leaving the state as it was, if two spheres would overlap by more than
+        max_overlap. The energy budget restarts from the new state."""
+        ck.choice("set: name", name, self.SETTABLE)
+        n = self.model.num_particles
+        a = ck.real_array(f"set: {name}", values, (n, 3))
+        np_s = np.float64 if self.model.features.scalar == wp.float64 else np.float32
+        with np.errstate(over="ignore"):
+            stored = a.astype(np_s)[self.order]
+        if not np.isfinite(stored).all():
+            raise ValueError(f"set: {name} holds values not representable in {np.dtype(np_s).name}")
+        target = getattr(self.state, name)
+        before = target.numpy().copy()  # on the CPU numpy() is a view of the array
+        target.assign(stored)
+        if name == "positions":
+            try:
+                self._refresh_forces()
+            except ValueError:
+                target.assign(before)
+                status = self.status.numpy()  # forget the flags the refused positions raised
+                status[[dg.OVERLAP_PARTICLE, dg.WALL_PARTICLE, dg.TUNNEL_PARTICLE, dg.TUNNEL_PARTNER,
+                        dg.STRIDE_PARTICLE]] = 0
+                status[dg.ERROR_STEP] = dg.NO_STEP
+                self.status.assign(status)
+                self._refresh_forces()
+                raise
+        self._energy_bound, self._energy_scale = self._energy_budget()
+
+    def _refresh_forces(self) -> None:
+        """Rebuild the list and the forces at the current positions, and check them as at construction."""
+        self.state.forces.zero_()
+        self.state.torques.zero_()
+        self._rebuild()
+        self._launch_forces()
+        self._check(initial=True)
+
     # --- reporting -----------------------------------------------------------------------------
     @property
     def rebuilds(self) -> int:

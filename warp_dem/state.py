@@ -19,6 +19,9 @@ class State:
 
     def __init__(self, model: Model, scene: Scene, order: np.ndarray):
         self.order = np.asarray(order)  # (N,) scene index of each internal particle
+        # (N,) int32: the id of the particle in each storage slot (ids: the scene's sphere indices). Every
+        # array here and in the model is in storage order, an internal detail: Simulation.get speaks ids
+        self.particle_id = wp.array(self.order.astype(np.int32), dtype=wp.int32, device=model.device)
         f = model.features
         np_s = np.float64 if f.scalar == wp.float64 else np.float32
         n, dev = model.num_particles, model.device
@@ -37,7 +40,7 @@ class State:
 
     def numpy(self, name: str) -> np.ndarray:
         """A NumPy copy of ``positions``, ``velocities``, ``angular_velocities``, ``orientations``,
-        ``forces`` or ``torques``, row k for the scene's sphere k."""
+        ``forces`` or ``torques``, row k for particle id k (as ``Simulation.get``)."""
         a = getattr(self, name).numpy()
         out = np.empty_like(a)
         out[self.order] = a
