@@ -268,9 +268,10 @@ class Contacts:
         self.cell_particle = wp.zeros(n, dtype=wp.int32, device=dev)  # (N,) particle index at each sorted position
         self.grid = self.cell_first = None
 
-    def size_grid(self, positions_np: np.ndarray) -> None:
+    def size_grid(self, positions_np: np.ndarray, dims: tuple | None = None) -> None:
+        """Size the hash grid to the points' extent (or to ``dims``, as a restored run had it)."""
         m = self.model
-        self.dims = grid_dims(positions_np, self.cell)
+        self.dims = grid_dims(positions_np, self.cell) if dims is None else tuple(int(d) for d in dims)
         self.grid = wp.HashGrid(*self.dims, device=m.device, dtype=m.features.scalar)
         self.grid.reserve(m.num_particles)
         # (C+1,) first sorted position of each of the C hash cells; entry C is N

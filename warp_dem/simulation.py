@@ -113,7 +113,7 @@ class Simulation:
                  max_overlap: float = 0.25, damping_reference_speed: float | None = None,
                  check_every: int = 500, use_graph: bool = True, rolling: str = "epsd2",
                  energy_tolerance: float = 0.01, integrator: str | None = None, specialize: bool = True,
-                 accuracy: float | None = None):
+                 accuracy: float | None = None, _restore: dict | None = None):
         self.device = _check_options(scene=scene, dt=dt, device=device, skin=skin, max_neighbors=max_neighbors,
                                      max_overlap=max_overlap, check_every=check_every,
                                      energy_tolerance=energy_tolerance, rolling=rolling, damping=damping,
@@ -127,7 +127,9 @@ class Simulation:
         # particles are stored in the hash grid's cell order (memory locality); order[k] is the scene
         # index of internal particle k, and state.numpy() / error messages use the scene's numbering
         check_precision(scene, precision, damping)  # before the sort's kernel runs
-        self.order = spatial_order(scene.positions, 2.0 * r_max, self.device)  # the same for any skin
+        # (_restore: Simulation.load gives the storage order and grid of the run it resumes, for the same bits)
+        self.order = (spatial_order(scene.positions, 2.0 * r_max, self.device) if _restore is None  # any skin
+                      else np.asarray(_restore["order"], dtype=np.int64))
         scene = self._scene = scene.reordered(self.order)
         self.model = Model(scene, precision, damping, self.device, rolling, integrator, specialize)
         np_s = np.float64 if precision == "float64" else np.float32
@@ -154,7 +156,7 @@ class Simulation:
         _check_capacity(int(max_neighbors), m.num_particles,
                         4 + vec_bytes * (int(f.friction) + int(f.rolling_history)), self.device, max(most, 1))
         self.contacts = Contacts(m, self.skin, max_neighbors, self.dt, float(max_overlap))
-        self.contacts.size_grid(scene.positions)
+        self.contacts.size_grid(scene.positions, None if _restore is None else _restore["dims"])
         self.max_overlap = float(max_overlap)
         self.check_every = int(check_every)
         v_ref = damping_reference_speed or max(expected_impact_speed(scene), 1e-3)
@@ -205,6 +207,12 @@ class Simulation:
         self._energy = wp.zeros(1, dtype=wp.float64, device=self.device)
         self.energy_tolerance = float(energy_tolerance)
         self._energy_bound, self._energy_scale = self._energy_budget()
+        # the options in effect, resolved (what Simulation.load needs to rebuild this run exactly)
+        self.options = dict(precision=precision, damping=damping, rolling=rolling, integrator=integrator,
+                            specialize=bool(specialize), use_graph=bool(use_graph), skin=self.skin,
+                            max_neighbors=int(max_neighbors), max_overlap=self.max_overlap,
+                            check_every=self.check_every, energy_tolerance=self.energy_tolerance,
+                            damping_reference_speed=self.damping_reference_speed, device=str(self.device))
         self._graphs = None
         if use_graph:
             self._graphs = self._capture()
@@ -401,6 +409,23 @@ class Simulation:
         self._rebuild()
         self._launch_forces()
         self._check(initial=True)
+
+    # --- checkpoints ---------------------------------------------------------------------------
+    def save(self, path) -> None:
+        """Write a checkpoint (.npz, atomically) that ``Simulation.load`` resumes bit for bit: particles by
+        id, springs by (id, id) and (id, plane), storage order, options, step count and energy budget."""
+        from . import checkpoint
+
+        checkpoint.save(self, path)
+
+    @staticmethod
+    def load(path, device=None) -> "Simulation":
+        """Resume a run from ``save``'s checkpoint; the next ``step`` calls give the same bits as if the
+        run had never stopped (for calls that end on the same steps: a call ends with a closing half
+        kick, so step(S) + step(S) equals step(2S) when S is a multiple of ``check_every``)."""
+        from . import checkpoint
+
+        return checkpoint.load(path, device)
 
     # --- reporting -----------------------------------------------------------------------------
     @property

@@ -1,0 +1,173 @@
+"""Checkpoints: save a running simulation and resume it, bit for bit (``Simulation.save`` / ``.load``).
+
+A checkpoint is a NumPy ``.npz`` (no pickles) that speaks particle ids: per-particle arrays are rows in
+id order, tangential and rolling springs are keyed by (owner id, partner id) with the slot they sit in,
+wall springs by (id, plane). It also holds the storage order (the id in each slot) and the hash grid's
+size: the resumed run sums forces in the same order, so it gives the same bits as one that never
+stopped. Written atomically (``files.atomic_path``): a crash mid-save leaves the previous file whole.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from . import diagnostics as dg
+from .files import atomic_path
+from .materials import Material
+from .scene import Scene
+
+FORMAT = "warp_dem checkpoint"
+VERSION = 1
+_MATERIAL_FIELDS = ("density", "youngs_modulus", "poisson_ratio", "restitution", "friction", "static_friction",
+                    "rolling_friction")
+#: per-particle state arrays, saved by id; the predicted velocities exist only with "verlet_predicted"
+_STATE = ("positions", "velocities", "angular_velocities", "orientations", "forces", "torques")
+_PREDICTED = ("velocities_predicted", "angular_velocities_predicted")
+
+
+def save(sim, path) -> None:
+    """Write everything ``sim`` needs to continue to ``path`` (.npz)."""
+    target = Path(path)
+    if target.suffix != ".npz":
+        raise ValueError(f"save: path={os.fspath(path)!r} must end in .npz")
+    sc, st, c, m = sim.scene, sim.state, sim.contacts, sim.model
+    slot_id = sim.order  # (N,) id in each storage slot
+    n, k = m.num_particles, c.capacity
+
+    def by_id(a):  # storage order -> id order
+        out = np.empty_like(a)
+        out[slot_id] = a
+        return out
+
+    meta = dict(format=FORMAT, version=VERSION, options=sim.options, dt=sim.dt, steps=sim.steps,
+                choice=sim.choice, energy_bound=sim._energy_bound, energy_scale=sim._energy_scale,
+                peak_overlap=list(sim._peak_overlap), grid_dims=list(c.dims), gravity=list(sc.gravity))
+    data = {"meta": np.array(json.dumps(meta)), "slot_id": slot_id.astype(np.int64),
+            "radii": sc.radii, "material": sc.material_index,
+            "materials": np.array([[np.nan if getattr(mat, f) is None else getattr(mat, f) for f in _MATERIAL_FIELDS]
+                                   for mat in sc.materials], dtype=np.float64).reshape(-1, len(_MATERIAL_FIELDS)),
+            "plane_point": np.array([p.point for p in sc.planes]).reshape(-1, 3),
+            "plane_normal": np.array([p.normal for p in sc.planes]).reshape(-1, 3),
+            "plane_material": np.array([-1 if p.material is None else sc.materials.index(p.material)
+                                        for p in sc.planes], dtype=np.int64),
+            "status": sim.status.numpy(), "position_at_build": by_id(c.position_at_build.numpy())}
+    for name in _STATE + (_PREDICTED if m.features.predicted else ()):
+        data[name] = by_id(getattr(st, name).numpy())
+    # pairs: the listed slots of each owner, as (owner id, partner id, slot), with their springs
+    count = np.minimum(c.neighbor_count.numpy(), k)
+    listed = np.arange(k)[None, :] < count[:, None]
+    owner_slot = np.repeat(np.arange(n), k).reshape(n, k)[listed]
+    partner_slot = c.neighbor_partner.numpy().reshape(n, k)[listed]
+    data.update(pair_owner=slot_id[owner_slot], pair_partner=slot_id[partner_slot],
+                pair_slot=np.tile(np.arange(k), (n, 1))[listed], neighbor_count=by_id(c.neighbor_count.numpy()))
+    for name in ("contact_history", "contact_rolling"):
+        a = getattr(c, name).numpy()
+        if len(a) == n * k:
+            data[name] = a.reshape(n, k, 3)[listed]
+    for name in ("wall_history", "wall_rolling"):
+        a = getattr(c, name).numpy()
+        if m.num_planes and len(a) == n * m.num_planes:
+            data[name] = by_id(a.reshape(n, m.num_planes, 3))
+    if len(c.wall_touching) == n:
+        data["wall_touching"] = by_id(c.wall_touching.numpy())
+    with atomic_path(target) as tmp:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **data)
+
+
+def _open(path):
+    p = Path(os.fspath(path))
+    if not p.is_file():
+        raise FileNotFoundError(f"load: path={os.fspath(path)!r}: no such checkpoint file")
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            files = {name: z[name] for name in z.files}
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError) as e:
+        raise ValueError(f"load: path={os.fspath(path)!r} is not a readable checkpoint (truncated, or not an "
+                         f".npz: {e})") from None
+    if "meta" not in files:
+        raise ValueError(f"load: path={os.fspath(path)!r} is an .npz but not a warp_dem checkpoint (no 'meta')")
+    try:
+        meta = json.loads(str(files["meta"]))
+    except ValueError:
+        meta = {}
+    if meta.get("format") != FORMAT:
+        raise ValueError(f"load: path={os.fspath(path)!r} is an .npz but not a warp_dem checkpoint")
+    if meta.get("version") != VERSION:
+        raise ValueError(f"load: path={os.fspath(path)!r} is checkpoint format version {meta.get('version')!r}; "
+                         f"this warp_dem reads version {VERSION}")
+    return meta, files
+
+
+def load(path, device=None):
+    """Rebuild the simulation saved at ``path``; ``device`` overrides the saved one."""
+    from .simulation import Simulation
+
+    meta, z = _open(path)
+    try:
+        mats = [Material(**{f: (None if f == "static_friction" and np.isnan(v) else float(v))
+                            for f, v in zip(_MATERIAL_FIELDS, row)}) for row in z["materials"]]
+        slot_id = z["slot_id"].astype(np.int64)
+        n = len(slot_id)
+        scene = Scene(gravity=tuple(meta["gravity"]), materials=list(mats))  # the same material indices
+        mi = z["material"]
+        starts = np.flatnonzero(np.r_[True, mi[1:] != mi[:-1]])  # runs of one material, in id order
+        for a, b in zip(starts, np.r_[starts[1:], len(mi)]):
+            scene.add_spheres(z["positions"][a:b], z["radii"][a:b], mats[mi[a]], velocities=z["velocities"][a:b],
+                              angular_velocities=z["angular_velocities"][a:b])
+        for point, normal, mk in zip(z["plane_point"], z["plane_normal"], z["plane_material"]):
+            scene.add_plane(point, normal, None if mk < 0 else mats[mk])
+        opt = dict(meta["options"])
+        dev = opt.pop("device") if device is None else device
+        sim = Simulation(scene, dt=meta["dt"], device=dev, **opt,
+                         _restore={"order": slot_id, "dims": meta["grid_dims"]})
+    except KeyError as e:
+        raise ValueError(f"load: path={os.fspath(path)!r} lacks {e}: not a complete checkpoint") from None
+    _restore_arrays(sim, meta, z, slot_id, n)
+    return sim
+
+
+def _restore_arrays(sim, meta, z, slot_id, n):
+    st, c, m = sim.state, sim.contacts, sim.model
+    slot_of = np.empty(n, dtype=np.int64)
+    slot_of[slot_id] = np.arange(n)
+
+    def stored(a):  # id order -> storage order
+        return np.ascontiguousarray(a[slot_id])
+
+    for name in _STATE + (_PREDICTED if m.features.predicted else ()):
+        getattr(st, name).assign(stored(z[name]))
+    c.position_at_build.assign(stored(z["position_at_build"]))
+    k = c.capacity
+    count = np.zeros(n, dtype=np.int32)
+    count[:] = stored(z["neighbor_count"])
+    partner = np.zeros(n * k, dtype=np.int32)
+    flat = slot_of[z["pair_owner"]] * k + z["pair_slot"]
+    partner[flat] = slot_of[z["pair_partner"]]
+    c.neighbor_count.assign(count)
+    c.neighbor_partner.assign(partner)
+    for name in ("contact_history", "contact_rolling"):
+        a = getattr(c, name)
+        if name in z and len(a) == n * k:
+            full = np.zeros((n * k, 3), dtype=a.numpy().dtype)
+            full[flat] = z[name]
+            a.assign(full)
+    for name in ("wall_history", "wall_rolling"):
+        if name in z:
+            getattr(c, name).assign(stored(z[name]).reshape(-1, 3))
+    if "wall_touching" in z:
+        c.wall_touching.assign(stored(z["wall_touching"]))
+    status = z["status"].astype(np.int32)
+    if status.shape != (dg.SIZE,):
+        raise ValueError(f"load: the checkpoint's status word has shape {status.shape}, expected ({dg.SIZE},)")
+    sim.status.assign(status)
+    sim.steps = int(meta["steps"])
+    sim.time = sim.steps * sim.dt
+    sim.choice = meta["choice"]
+    sim._energy_bound, sim._energy_scale = float(meta["energy_bound"]), float(meta["energy_scale"])
+    sim._peak_overlap = tuple(meta["peak_overlap"])
