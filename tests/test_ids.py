@@ -73,3 +73,41 @@ def test_bad_get_and_set_are_named(call, error):
     sim = wd.Simulation(_scene(), precision="float32")
     with pytest.raises(error, match=r"get: name|set: name|set: velocities"):
         call(sim)
+
+
+def _mixing_scene():
+    """A frictional, rolling, two-material cloud thrown into a box: it mixes, so the cell order decays."""
+    rng = np.random.default_rng(4)
+    idx = np.stack(np.meshgrid(*[np.arange(5)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    x = (idx + 0.5) * 3.9e-3  # touching neighbours from the start
+    rolling = wd.Material(2500.0, 5e7, 0.25, 0.6, 0.4, rolling_friction=0.05)
+    s = wd.Scene(gravity=(0.0, 0.0, -9.81))
+    s.add_spheres(x[:70], rng.uniform(1.7e-3, 2e-3, 70), rolling, velocities=rng.normal(0, 0.4, (70, 3)))
+    s.add_spheres(x[70:], 1.6e-3, B, velocities=rng.normal(0, 0.4, (55, 3)))
+    side = 5 * 3.9e-3
+    s.add_plane()
+    for axis in (0, 1):
+        n = np.eye(3)[axis]
+        s.add_plane(np.zeros(3), n)
+        s.add_plane(side * n, -n, material=B)
+    return s
+
+
+def test_resorting_every_rebuild_changes_results_by_round_off_only():
+    """The same run, re-sorted after every list build (pairs re-owned, springs flipped where the order of
+    a pair's spheres flips) and never re-sorted, in float64: the same contacts and, to round-off, the
+    same trajectory. Get a spring's sign or a pair's owner wrong and the runs part at the first re-sort."""
+    plain = wd.Simulation(_mixing_scene(), precision="float64", check_every=20)
+    sorted_ = wd.Simulation(_mixing_scene(), precision="float64", check_every=20, resort_every=1)
+    for _ in range(15):  # 3000 steps, 34 list builds: round-off differences grow to ~1e-15 m by then
+        plain.step(200)
+        sorted_.step(200)
+    assert not np.array_equal(sorted_.state.particle_id.numpy(), plain.state.particle_id.numpy())  # it re-sorted
+    assert sorted_.rebuilds == plain.rebuilds
+    size = np.abs(plain.get("positions")).max()
+    for name, atol in (("positions", 1e-11 * size), ("velocities", 1e-9), ("angular_velocities", 1e-6)):
+        np.testing.assert_allclose(sorted_.get(name), plain.get(name), rtol=0, atol=atol, err_msg=name)
+    pairs = [{tuple(sorted(p)) for p in zip(*(s.order[a] for a in s.contacts.touching_pairs(
+        s.state.positions.numpy())))} for s in (plain, sorted_)]
+    assert pairs[0] == pairs[1] and len(pairs[0]) > 10
+    assert np.abs(plain.contacts.contact_rolling.numpy()).max() > 0

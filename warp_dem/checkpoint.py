@@ -46,7 +46,8 @@ def save(sim, path) -> None:
 
     meta = dict(format=FORMAT, version=VERSION, options=sim.options, dt=sim.dt, steps=sim.steps,
                 choice=sim.choice, energy_bound=sim._energy_bound, energy_scale=sim._energy_scale,
-                peak_overlap=list(sim._peak_overlap), grid_dims=list(c.dims), gravity=list(sc.gravity))
+                peak_overlap=list(sim._peak_overlap), grid_dims=list(c.dims), gravity=list(sc.gravity),
+                sorted_at=sim._sorted_at)
     data = {"meta": np.array(json.dumps(meta)), "slot_id": slot_id.astype(np.int64),
             "radii": sc.radii, "material": sc.material_index,
             "materials": np.array([[np.nan if getattr(mat, f) is None else getattr(mat, f) for f in _MATERIAL_FIELDS]
@@ -171,3 +172,4 @@ def _restore_arrays(sim, meta, z, slot_id, n):
     sim.choice = meta["choice"]
     sim._energy_bound, sim._energy_scale = float(meta["energy_bound"]), float(meta["energy_scale"])
     sim._peak_overlap = tuple(meta["peak_overlap"])
+    sim._sorted_at = int(meta["sorted_at"])

@@ -295,6 +295,50 @@ class Contacts:
                   outputs=[self.neighbor_count, self.neighbor_partner, self.contact_history, self.contact_rolling,
                            self.position_at_build, status])
 
+    def reorder(self, perm: np.ndarray, status: wp.array) -> None:
+        """Move the lists and springs to a new storage order (new slot s holds old slot ``perm[s]``), in
+        place, on the host (outside the captured steps). A pair stays owned by its lower index: where the
+        order of its two spheres flips, the new owner sees the pair from the other side, so its normal
+        and relative velocities change sign, and so do its tangential and rolling springs."""
+        n, k = self.model.num_particles, self.capacity
+        inv = np.empty(n, dtype=np.int64)
+        inv[perm] = np.arange(n)
+        count = np.minimum(self.neighbor_count.numpy(), k)
+        listed = np.arange(k)[None, :] < count[:, None]
+        a = inv[np.repeat(np.arange(n), k).reshape(n, k)[listed]]  # new index of each pair's old owner
+        b = inv[self.neighbor_partner.numpy().reshape(n, k)[listed]]
+        flip = a > b
+        owner, partner = np.where(flip, b, a), np.where(flip, a, b)
+        sign = np.where(flip, -1.0, 1.0)[:, None]
+        keep = np.lexsort((partner, owner))  # each owner's pairs together, in partner order
+        owner, partner = owner[keep], partner[keep]
+        new_count = np.bincount(owner, minlength=n)
+        slot = np.arange(len(owner)) - np.repeat(np.cumsum(new_count) - new_count, new_count)
+        fits = slot < k
+        if not fits.all():  # a sphere now owns more pairs than it has slots: reported as an overflow
+            st = status.numpy()
+            st[dg.OVERFLOW_COUNT] = max(int(st[dg.OVERFLOW_COUNT]), int(new_count.max()))
+            st[dg.OVERFLOW_PARTICLE] = int(owner[~fits][-1]) + 1
+            status.assign(st)
+        flat = owner[fits] * k + slot[fits]
+        partners = np.zeros(n * k, dtype=np.int32)
+        partners[flat] = partner[fits]
+        self.neighbor_partner.assign(partners)
+        self.neighbor_count.assign(np.minimum(new_count, k).astype(np.int32))
+        for springs in (self.contact_history, self.contact_rolling):
+            if len(springs) == n * k:
+                old = springs.numpy().reshape(n, k, -1)[listed]
+                new = np.zeros((n * k, old.shape[1]), dtype=old.dtype)
+                new[flat] = (old * sign.astype(old.dtype))[keep][fits]
+                springs.assign(new)
+        self.position_at_build.assign(np.ascontiguousarray(self.position_at_build.numpy()[perm]))
+        p = max(self.model.num_planes, 1)
+        for springs in (self.wall_history, self.wall_rolling):
+            if len(springs) == n * p:
+                springs.assign(np.ascontiguousarray(springs.numpy().reshape(n, p, -1)[perm].reshape(n * p, -1)))
+        if len(self.wall_touching) == n:
+            self.wall_touching.assign(np.ascontiguousarray(self.wall_touching.numpy()[perm]))
+
     def touching_pairs(self, positions_np: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Host-side (i, j) index arrays of the listed pairs that overlap at ``positions_np`` (N,3),
         for diagnostics (energy budget, contact counts); never called in the step loop."""

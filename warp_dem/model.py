@@ -165,3 +165,11 @@ class Model:
         self.plane_point = arr(pts, vec3)  # (P,) m
         self.plane_normal = arr(nrm, vec3)  # (P,) unit
         self.gravity = vec3(*scene.gravity)  # m/s^2
+
+    def reorder(self, perm: np.ndarray) -> None:
+        """Move every per-particle array so that new slot s holds old slot ``perm[s]`` (in place: captured
+        graphs keep pointing at the same memory)."""
+        for a in (self.particle_radius, self.particle_mass, self.particle_inv_mass, self.particle_inv_inertia,
+                  self.particle_material):
+            a.assign(np.ascontiguousarray(a.numpy()[perm]))
+        self.mass_np, self.radius_np = self.mass_np[perm], self.radius_np[perm]

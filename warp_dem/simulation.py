@@ -28,7 +28,8 @@ INTEGRATORS = ("verlet", "euler", "verlet_predicted")
 
 
 def _check_options(scene, dt, device, skin, max_neighbors, max_overlap, check_every, energy_tolerance, rolling,
-                   damping, integrator, accuracy, damping_reference_speed, precision, use_graph, specialize):
+                   damping, integrator, accuracy, damping_reference_speed, precision, use_graph, specialize,
+                   resort_every):
     """Reject bad options with the parameter, its value and the allowed range, before any kernel runs.
     Returns the Warp device."""
     if not isinstance(scene, Scene):
@@ -46,8 +47,9 @@ def _check_options(scene, dt, device, skin, max_neighbors, max_overlap, check_ev
             ("accuracy", accuracy, 0.0, 1.0, True, "0 < accuracy < 1, or None")]:
         if val is not None:
             ck.real(f"Simulation: {name}", val, lo, hi, lo_open=lo_open, hi_open=name == "accuracy", allowed=allowed)
-    if max_neighbors is not None:
-        ck.integer("Simulation: max_neighbors", max_neighbors, 1, allowed=">= 1, or None")
+    for name, val in (("max_neighbors", max_neighbors), ("resort_every", resort_every)):
+        if val is not None:
+            ck.integer(f"Simulation: {name}", val, 1, allowed=">= 1, or None")
     ck.real("Simulation: max_overlap", max_overlap, 0.0, 1.0, lo_open=True, allowed="0 < max_overlap <= 1")
     ck.integer("Simulation: check_every", check_every, 1)
     ck.real("Simulation: energy_tolerance", energy_tolerance, 0.0, lo_open=True, allowed="> 0")
@@ -103,6 +105,8 @@ class Simulation:
     skin: neighbour-list skin [m] (default 0.4 x the largest radius); max_neighbors: slots per particle
         (default 16 for equal spheres, more for polydisperse); max_overlap: stop when an overlap exceeds
         this fraction of the smaller radius; check_every: steps between host-side checks.
+    resort_every: re-sort the particles into cell order (``resort``) at the first check after this many
+        neighbour-list builds; None (default) sorts once, here.
 
     Particles are stored in the hash grid's cell order, sorted once here: internal particle k is the
     scene's sphere ``order[k]``. ``state.numpy(name)`` and every message use the scene's numbering.
@@ -113,13 +117,13 @@ class Simulation:
                  max_overlap: float = 0.25, damping_reference_speed: float | None = None,
                  check_every: int = 500, use_graph: bool = True, rolling: str = "epsd2",
                  energy_tolerance: float = 0.01, integrator: str | None = None, specialize: bool = True,
-                 accuracy: float | None = None, _restore: dict | None = None):
+                 accuracy: float | None = None, resort_every: int | None = None, _restore: dict | None = None):
         self.device = _check_options(scene=scene, dt=dt, device=device, skin=skin, max_neighbors=max_neighbors,
                                      max_overlap=max_overlap, check_every=check_every,
                                      energy_tolerance=energy_tolerance, rolling=rolling, damping=damping,
                                      integrator=integrator, accuracy=accuracy,
                                      damping_reference_speed=damping_reference_speed, precision=precision,
-                                     use_graph=use_graph, specialize=specialize)
+                                     use_graph=use_graph, specialize=specialize, resort_every=resort_every)
         integrator = integrator or "verlet"
         self.scene = scene
         r_max = float(scene.radii.max())
@@ -212,7 +216,9 @@ class Simulation:
                             specialize=bool(specialize), use_graph=bool(use_graph), skin=self.skin,
                             max_neighbors=int(max_neighbors), max_overlap=self.max_overlap,
                             check_every=self.check_every, energy_tolerance=self.energy_tolerance,
-                            damping_reference_speed=self.damping_reference_speed, device=str(self.device))
+                            damping_reference_speed=self.damping_reference_speed, device=str(self.device),
+                            resort_every=resort_every)
+        self.resort_every, self._sorted_at = resort_every, self.rebuilds
         self._graphs = None
         if use_graph:
             self._graphs = self._capture()
@@ -256,6 +262,8 @@ class Simulation:
             self.steps += k
             self.time = self.steps * self.dt
             self._check(block=k)
+            if self.resort_every and self.rebuilds - self._sorted_at >= self.resort_every:
+                self.resort()
 
     def _advance(self, k: int) -> None:
         g = self._graphs
@@ -409,6 +417,20 @@ class Simulation:
         self._rebuild()
         self._launch_forces()
         self._check(initial=True)
+
+    def resort(self) -> None:
+        """Store the particles in the hash grid's cell order of their current positions again (memory
+        locality for a flow that mixes), carrying every array, pair and spring along; results change by
+        round-off only (the sums run in another order). On the host, between steps: ``resort_every``
+        calls it at the checks once that many list builds have passed since the last sort."""
+        perm = spatial_order(self.state.positions.numpy().astype(np.float64), 2.0 * self.model.radius_max,
+                             self.device)
+        self.model.reorder(perm)
+        self.state.reorder(perm)
+        self.contacts.reorder(perm, self.status)
+        self.order = self.state.order
+        self._scene = self._scene.reordered(perm)
+        self._sorted_at = self.rebuilds
 
     # --- checkpoints ---------------------------------------------------------------------------
     def save(self, path) -> None:

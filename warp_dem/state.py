@@ -45,3 +45,13 @@ class State:
         out = np.empty_like(a)
         out[self.order] = a
         return out
+
+    def reorder(self, perm: np.ndarray) -> None:
+        """Move every per-particle array so that new slot s holds old slot ``perm[s]`` (in place)."""
+        arrays = [self.positions, self.velocities, self.angular_velocities, self.orientations, self.forces,
+                  self.torques, self.particle_id]
+        if len(self.velocities_predicted) == len(self.positions):
+            arrays += [self.velocities_predicted, self.angular_velocities_predicted]
+        for a in arrays:
+            a.assign(np.ascontiguousarray(a.numpy()[perm]))
+        self.order = self.order[perm]
