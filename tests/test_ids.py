@@ -107,7 +107,16 @@ def test_resorting_every_rebuild_changes_results_by_round_off_only():
     size = np.abs(plain.get("positions")).max()
     for name, atol in (("positions", 1e-11 * size), ("velocities", 1e-9), ("angular_velocities", 1e-6)):
         np.testing.assert_allclose(sorted_.get(name), plain.get(name), rtol=0, atol=atol, err_msg=name)
-    pairs = [{tuple(sorted(p)) for p in zip(*(s.order[a] for a in s.contacts.touching_pairs(
-        s.state.positions.numpy())))} for s in (plain, sorted_)]
-    assert pairs[0] == pairs[1] and len(pairs[0]) > 10
+    pairs = [s.touching_pairs() for s in (plain, sorted_)]  # by id, whatever the storage order
+    np.testing.assert_array_equal(pairs[0], pairs[1])
+    assert len(pairs[0]) > 10
     assert np.abs(plain.contacts.contact_rolling.numpy()).max() > 0
+
+
+def test_touching_pairs_are_ids_checked_against_a_numpy_reference():
+    sim = wd.Simulation(_mixing_scene(), precision="float64")
+    sim.step(300)
+    x, r = sim.get("positions"), sim.get("radii")
+    d = np.linalg.norm(x[:, None] - x[None], axis=2)
+    i, j = np.nonzero(np.triu(d < r[:, None] + r[None], 1))  # brute force over every pair, by id
+    np.testing.assert_array_equal(sim.touching_pairs(), np.stack([i, j], 1))

@@ -19,9 +19,8 @@ from .simulation import Simulation
 
 def count_contacts(sim: Simulation) -> int:
     """Touching sphere-sphere pairs plus sphere-wall contacts at the current positions (host side)."""
-    x = sim.state.positions.numpy().astype(np.float64)
-    r = sim.model.radius_np
-    pairs = len(sim.contacts.touching_pairs(x)[0])
+    x, r = sim.get("positions"), sim.get("radii")
+    pairs = len(sim.touching_pairs())
     walls = 0
     for p in sim.scene.planes:
         walls += int(np.sum((x - p.point) @ p.normal < r))
@@ -40,8 +39,7 @@ def bed_statistics(sim: Simulation, z_range=(4e-3, 8e-3), margin: float = 2.4e-3
     coordination counts sphere-sphere contacts of the spheres whose centres lie in the region;
     ``coordination_sem`` is its standard error treating those spheres as independent (a lower bound:
     each contact counts for two spheres)."""
-    x = sim.state.positions.numpy().astype(np.float64)
-    r = sim.model.radius_np
+    x, r = sim.get("positions"), sim.get("radii")
     lo, hi = x.min(0), x.max(0)
     if sim.scene.planes:  # the box: the extent of the side planes
         pts = np.array([p.point for p in sim.scene.planes])
@@ -53,7 +51,7 @@ def bed_statistics(sim: Simulation, z_range=(4e-3, 8e-3), margin: float = 2.4e-3
     vol = _cap_volume(r, z1 - bottom) - _cap_volume(r, z0 - bottom)
     area = float(np.prod(np.clip(x1 - x0, 0.0, None)))
     phi = float(np.sum(vol[inside]) / (area * (z1 - z0))) if area > 0 else float("nan")
-    i, j = sim.contacts.touching_pairs(x)
+    i, j = sim.touching_pairs().T
     z_per = np.bincount(i, minlength=len(r)) + np.bincount(j, minlength=len(r))
     region = inside & (x[:, 2] >= z0) & (x[:, 2] <= z1)
     zr = z_per[region]
@@ -67,7 +65,7 @@ def bed_interior(sim: Simulation, margin: float = 4e-3) -> tuple[float, float]:
     (the 99th percentile of the centre heights). Larger than the z 4-8 mm slab, so the sampling error
     of its statistics is smaller (the pour is chaotic: round-off alone moves the slab's coordination
     by about 1 %)."""
-    z = sim.state.positions.numpy()[:, 2].astype(np.float64)
+    z = sim.get("positions")[:, 2]
     return margin, max(float(np.percentile(z, 99.0)) - margin, 2.0 * margin)
 
 

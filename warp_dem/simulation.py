@@ -410,6 +410,12 @@ class Simulation:
                 raise
         self._energy_bound, self._energy_scale = self._energy_budget()
 
+    def touching_pairs(self) -> np.ndarray:
+        """(P, 2) int64: the id pairs (lower id first, sorted) of the spheres touching now."""
+        i, j = self.contacts.touching_pairs(self.state.positions.numpy())
+        pairs = np.sort(np.stack([self.order[i], self.order[j]], 1), axis=1)
+        return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))].astype(np.int64)
+
     def _refresh_forces(self) -> None:
         """Rebuild the list and the forces at the current positions, and check them as at construction."""
         self.state.forces.zero_()
