@@ -31,7 +31,8 @@ def test_table_1_3_is_reproduced_by_the_formulas():
 
 def test_hertz_reference_is_self_consistent():
     ref = co.pair_reference(co.SOLIDS["glass"], 0.010, 20.0)
-    # energy: 1/2 m* v^2 = 2/5 k delta_max^(5/2); t_c = 2.94328 delta_max / v (§2)
+    # energy: 1/2 m* v^2 = 2/5 k delta_max^(5/2); t_c = 2.94328 delta_max / v (§2). The constant is written
+    # out on purpose, not imported from warp_dem.timestep (HERTZ_CONSTANT): an independent check of it
     assert 0.5 * ref.m_eff * ref.speed**2 == pytest.approx(0.4 * ref.stiffness * ref.delta_max**2.5, rel=1e-12)
     assert ref.contact_time == pytest.approx(2.94328 * ref.delta_max / ref.speed, rel=2e-5)
     assert ref.f_max == pytest.approx(ref.stiffness * ref.delta_max**1.5, rel=1e-12)

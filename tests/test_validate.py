@@ -54,11 +54,11 @@ def test_quick_suite_passes(quick):
 def test_every_case_ran(quick):
     _, text, doc, _ = quick
     ran = {c["case"]: c for c in doc["summary"]["cases"]}
-    assert set(ran) == {c.name for c in suite.all_cases()} and {c.name for c in suite.CASES} <= set(ran)
+    assert list(ran) == [c.name for c in suite.CASES]
     for name, c in ran.items():
         assert c["error"] is None, (name, c["error"])
         assert c["rows"] > 0, name
-    for c in suite.all_cases():  # the printed table names every case's rows
+    for c in suite.CASES:  # the printed table names every case's rows
         assert any(r["case"] == c.name and r["test"] in text for r in doc["rows"]), c.name
 
 
@@ -105,7 +105,6 @@ def test_report_is_written(quick):
 
 def _only_table_case(monkeypatch, fn):
     monkeypatch.setattr(suite, "CASES", (suite.Case("C&O table", "chung_ooi_suite", "table", "patched"),))
-    monkeypatch.setattr(suite, "CASE_MODULES", ())
     monkeypatch.setattr(chung_ooi_suite, "table", fn)
 
 

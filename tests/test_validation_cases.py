@@ -2,9 +2,9 @@
 
 Each case returns result rows {test, quantity, measured, reference, tolerance, kind, passed}; here every
 row must pass. The tolerances live with the cases (they are the physics claims); this file only runs
-them. Cases listed in ``objectivity.KNOWN_ISSUES`` document deviations of the package and are expected
-to fail (strict xfail: if the package is fixed, the xfail turns into an error and the case should move
-to ``CASES``).
+them. The cases are those of ``suite.CASES`` in these modules, named ``module.function``; the ones with
+``known`` set document deviations of the package and are expected to fail (strict xfail: if the package
+is fixed, the xfail turns into an error and the case should lose its ``known``).
 """
 
 import math
@@ -12,10 +12,12 @@ import math
 import numpy as np
 import pytest
 
-from warp_dem.validation import energy, kinematics, objectivity
+from warp_dem.validation import objectivity, suite
 from warp_dem.validation.kinematics import result_row
 
-CASES = {**kinematics.CASES, **energy.CASES, **objectivity.CASES}
+_HERE = [c for c in suite.CASES if c.module in ("kinematics", "energy", "objectivity")]
+CASES = {f"{c.module}.{c.function}": suite.load(c) for c in _HERE if not c.known}
+KNOWN_ISSUES = {f"{c.module}.{c.function}": suite.load(c) for c in _HERE if c.known}
 ROW_KEYS = {"test", "quantity", "measured", "reference", "tolerance", "kind", "passed"}
 
 
@@ -49,10 +51,10 @@ def test_case_passes_in_quick_mode(quick_results, name):
     assert not _failures(rows), "\n".join(_failures(rows))
 
 
-@pytest.mark.parametrize("name", list(objectivity.KNOWN_ISSUES))
+@pytest.mark.parametrize("name", list(KNOWN_ISSUES))
 @pytest.mark.xfail(strict=True, reason="documents a known deviation of the package (see the case docstring)")
 def test_known_issue_still_present(name):
-    rows, _ = objectivity.KNOWN_ISSUES[name](precision="float64", quick=True)
+    rows, _ = KNOWN_ISSUES[name](precision="float64", quick=True)
     assert not _failures(rows), "\n".join(_failures(rows))
 
 

@@ -2,8 +2,11 @@
 
 Each ``case*`` function builds a scene (gravity 0, float64 by default), runs one contact and returns a
 small dataclass of measured quantities next to their analytical references, so the test suite and a
-``warp-dem validate`` command can share them. References: physics-reference §1.2 (the tests), §1.3
-(analytical Hertz table), §1.4 (rigid-body sliding limits), §2 (Hertz formulas).
+``warp-dem validate`` command can share them. This module holds the materials, the analytical
+references, the one-contact runner ``run_contact`` and tests 1-4 and 7; tests 5, 6 and 8 build on it in
+``chung_ooi_spin``, and ``chung_ooi_suite`` turns both into validation rows. References:
+physics-reference §1.2 (the tests), §1.3 (analytical Hertz table), §1.4 (rigid-body sliding limits),
+§2 (Hertz formulas).
 
 Measurement conventions:
 
@@ -26,7 +29,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-HERTZ_T_CONSTANT = 2.86827  # t_c = 2.86827 (m*^2/(R* E*^2 v))^(1/5) (physics-reference §2)
+# t_c = 2.86827 (m*^2/(R* E*^2 v))^(1/5) (physics-reference §2), the constant of the automatic time step:
+# the contact law these cases measure does not use it, and ``table_check`` (tests/test_chung_ooi.py) pins
+# the reference built from it against the printed §1.3 table
+from ..timestep import HERTZ_CONSTANT
 
 
 # --- materials (physics-reference §1.2) --------------------------------------------------------------
@@ -81,7 +87,7 @@ def hertz_reference(m_eff: float, r_eff: float, youngs_eff: float, speed: float)
     t_c = 2.86827 (m*^2/(R* E*^2 v))^(1/5)."""
     k = 4.0 / 3.0 * youngs_eff * math.sqrt(r_eff)
     d = (15.0 * m_eff * speed**2 / (16.0 * youngs_eff * math.sqrt(r_eff))) ** 0.4
-    tc = HERTZ_T_CONSTANT * (m_eff**2 / (r_eff * youngs_eff**2 * speed)) ** 0.2
+    tc = HERTZ_CONSTANT * (m_eff**2 / (r_eff * youngs_eff**2 * speed)) ** 0.2
     return HertzReference(m_eff, r_eff, youngs_eff, speed, d, k * d**1.5, tc, k)
 
 
@@ -153,7 +159,7 @@ def _sample(sim, geometry):
     return geometry(x, f)
 
 
-def _run_contact(sim, geometry, max_steps: int) -> ContactHistory:
+def run_contact(sim, geometry, max_steps: int) -> ContactHistory:
     """Step one at a time from t = 0 until one contact has begun and ended; ``geometry(x, f)``
     returns (overlap, normal force)."""
     ts, ds, fs = [sim.time], [], []
@@ -257,7 +263,7 @@ def normal_impact(solid: Solid | str, radius: float, speed: float, *, wall: bool
             return 2.0 * radius - dist, -np.dot(f[0], d) / dist
     sim = wd.Simulation(scene, dt=dt, precision=precision, device=device)
     dt_fraction = dt / ref.contact_time
-    h = _run_contact(sim, geometry, max_steps=int(10.0 / dt_fraction) + 10)
+    h = run_contact(sim, geometry, max_steps=int(10.0 / dt_fraction) + 10)
     v = sim.state.numpy("velocities").astype(np.float64)
     e = v[0, 2] / speed if wall else (v[1, 0] - v[0, 0]) / (2.0 * speed)
     inside = h.overlap > 0.0
@@ -361,7 +367,7 @@ def case4(theta: float, dt_fraction: float = 0.01, speed: float = 3.9, restituti
                       velocities=[[vt, 0.0, -vn]])
     scene.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), None)
     sim = wd.Simulation(scene, dt=dt, precision=precision, device=device)
-    _run_contact(sim, lambda x, f: (radius - x[0, 2], f[0, 2]), max_steps=int(10.0 / dt_fraction) + 10)
+    run_contact(sim, lambda x, f: (radius - x[0, 2], f[0, 2]), max_steps=int(10.0 / dt_fraction) + 10)
     v = sim.state.numpy("velocities").astype(np.float64)[0]
     w = sim.state.numpy("angular_velocities").astype(np.float64)[0]
     # contact normal n = -z (sphere to wall): v_c = v + R w x n, so v_cx = v_x - R w_y
@@ -419,44 +425,10 @@ def case7(omega0: float, dt_fraction: float = 0.01, speed: float = 0.2, restitut
         ft.append(float(np.abs(tangential(f)).max()))
         return 2.0 * radius - np.linalg.norm(x[1] - x[0]), -np.dot(f[0], n)
 
-    _run_contact(sim, geometry, max_steps=int(10.0 / dt_fraction) + 10)
+    run_contact(sim, geometry, max_steps=int(10.0 / dt_fraction) + 10)
     v = sim.state.numpy("velocities").astype(np.float64)
     w = sim.state.numpy("angular_velocities").astype(np.float64)
     return CounterSpin(omega0=omega0, dt=dt, e_n=float(np.dot(v[1] - v[0], n) / (2.0 * speed)),
                        tangential_velocity=float(np.abs(tangential(v)).max()),
                        spin_error=float(np.abs(w - w0).max() / omega0), tangential_force=max(ft))
 
-
-# --- everything, for a report ---------------------------------------------------------------------------
-
-def run_all() -> dict:
-    """Run every case once at the settings the test suite uses; returns plain results."""
-    from .chung_ooi_spin import case5, case6, case8, elastic_order
-
-    return {
-        "table": table_check(),
-        "test1": [case1(m) for m in ("glass", "limestone")],
-        "test2": [case2(m) for m in ("al_alloy", "mg_alloy")],
-        "test3": [case3(m, e) for m in ("al_oxide", "cast_iron") for e in (0.2, 0.4, 0.6, 0.8)],
-        "test3_speed": [case3(m, 0.5, v, dt=speed_study_dt(m)) for m in ("al_oxide", "cast_iron")
-                        for v in (0.1, 1.0, 10.0)],
-        "test3_dt": restitution_study(),
-        "test4": [case4(th) for th in range(5, 90, 5)],
-        "test7": [case7(w) for w in (0.175, 1.0, 21.0)],
-        "test5": [case5(v, m) for m in ("steel", "polyethylene") for v in (1.0, 5.0, 10.0, 21.0)],
-        "test6": [case6(w, m) for m in ("al_alloy_033", "nylon") for w in (0.175, 2.5, 8.5, 21.0)],
-        "test8": [case8(w, m) for m in ("al_alloy_033", "nylon") for w in (0.175, 2.5, 8.5, 21.0)],
-        "elastic_order": elastic_order(),
-    }
-
-
-#: tests 5, 6 and 8 and the dt-convergence study live in chung_ooi_spin.py (kept short); re-exported here
-_SPIN = ("case5", "case6", "case8", "spin_impact", "elastic_order", "SpinImpact", "T5_SPEEDS", "T6_SPINS")
-
-
-def __getattr__(name):
-    if name in _SPIN:
-        from . import chung_ooi_spin
-
-        return getattr(chung_ooi_spin, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

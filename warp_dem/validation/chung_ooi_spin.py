@@ -1,5 +1,6 @@
 """Chung & Ooi (2011) tests 5, 6 and 8 (oblique and spinning impacts) and the dt-convergence order of
-the elastic restitution error. Re-exported by ``chung_ooi`` (physics-reference §1.2, §1.4, §7).
+the elastic restitution error, built on the materials, references and contact runner of ``chung_ooi``
+(physics-reference §1.2, §1.4, §7).
 
 Frame: the sphere approaches along -z (a plane z = 0, or a second sphere below it) and slides or
 spins in the x-z plane. All tangential quantities are the x component of the contact-point velocity
@@ -22,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .chung_ooi import SOLIDS, Solid, _run_contact, hertz_reference, normal_impact, sphere_mass
+from .chung_ooi import SOLIDS, Solid, hertz_reference, normal_impact, run_contact, sphere_mass
 
 #: test 5: steel and polyethylene, R = 10 um, v_n = 5 m/s, mu = 0.3, e = 1, v_t = 0.1 ... 21 m/s
 T5_SPEEDS = (0.1, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 14.0, 17.0, 21.0)
@@ -141,7 +142,7 @@ def spin_impact(solid: Solid | str, radius: float, v_n: float, v_t: float = 0.0,
     sim = wd.Simulation(scene, dt=dt, precision=precision, device=device)
     vc0, _ = _contact_velocity(np.array(scene.velocities, dtype=np.float64),
                                np.array(scene.angular_velocities, dtype=np.float64), radius, r2)
-    _run_contact(sim, geometry, max_steps=int(10.0 / dt_fraction) + 10)
+    run_contact(sim, geometry, max_steps=int(10.0 / dt_fraction) + 10)
     v = sim.state.numpy("velocities").astype(np.float64)
     w = sim.state.numpy("angular_velocities").astype(np.float64)
     vc1, rw1 = _contact_velocity(v, w, radius, r2)

@@ -22,9 +22,8 @@ import math
 
 import numpy as np
 
+from ..timestep import hertz_time  # t_c = 2.86827 (m*^2/(R* E*^2 v))^(1/5) (physics-reference §2)
 from .kinematics import result_row
-
-HERTZ_T_CONSTANT = 2.86827  # t_c = 2.86827 (m*^2/(R* E*^2 v))^(1/5) (physics-reference §2)
 
 # the gas: R = 1 mm spheres, rho = 2500 kg/m^3, E = 1 GPa, nu = 0.25, e = 1, mu = 0, per-component speed
 # sigma = 1 m/s, solid fraction 0.3. At v_typ = sqrt(6) m/s the pair overlap peaks at 2.3 % of R.
@@ -34,10 +33,6 @@ YOUNGS = 1e9
 POISSON = 0.25
 SIGMA = 1.0
 SOLID_FRACTION = 0.3
-
-
-def hertz_time(m_eff: float, r_eff: float, youngs_eff: float, speed: float) -> float:
-    return HERTZ_T_CONSTANT * (m_eff**2 / (r_eff * youngs_eff**2 * speed)) ** 0.2
 
 
 def _chi(solid_fraction: float) -> float:
@@ -182,6 +177,3 @@ def closed_box(precision: str = "float64", quick: bool = False, n: int | None = 
     curves["duration"] = np.array([duration])
     curves["n"] = np.array([n])
     return rows, curves
-
-
-CASES = {"energy.closed_box": closed_box}

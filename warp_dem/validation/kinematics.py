@@ -334,11 +334,3 @@ def rolling_incline(precision: str = "float64", quick: bool = False, rolling_fri
         ]
         curves[f"t_v0_{factor:g}"], curves[f"x_v0_{factor:g}"], curves[f"v_v0_{factor:g}"] = t, x, v
     return rows, curves
-
-
-CASES = {
-    "kinematics.slip_to_roll": slip_to_roll,
-    "kinematics.incline": incline,
-    "kinematics.rolling_stop": rolling_stop,
-    "kinematics.rolling_incline": rolling_incline,
-}

@@ -352,12 +352,3 @@ def tangential_loop(precision: str = "float64", quick: bool = False, low: float 
               "cap_fraction": np.linalg.norm(out["f_t"], axis=1) / (FRICTION * out["f_n"]),
               "work_in_cumulative": np.cumsum(w_in)}
     return rows, curves
-
-
-CASES = {
-    "objectivity.rigid_rotation": rigid_rotation,
-    "objectivity.load_unload": load_unload,
-}
-#: cases whose rows document known deviations of the package (expected to fail)
-KNOWN_ISSUES = {"objectivity.rigid_rotation_kernel": rigid_rotation_kernel,
-                "objectivity.tangential_loop": tangential_loop}

@@ -15,7 +15,7 @@ import math
 import platform
 import time
 import traceback
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from datetime import datetime, timezone
 
 from ..files import write_text
@@ -31,6 +31,14 @@ class Case:
     known: str = ""  # a documented deviation of the package: its failing rows do not fail the suite
 
 
+def _deviation(name: str, module: str, function: str, title: str) -> Case:
+    """A case whose rows document a deviation of the package (expected to fail; see its docstring)."""
+    return Case(name, module, function, title,
+                known=f"a deviation of the package documented by {name} (see its docstring)")
+
+
+#: every validation case, in the order they run and are reported: the one registration of a case, read by
+#: ``run_suite`` and ``find_case`` (so ``warp-dem validate``) and by tests/test_validation_cases.py
 CASES = (
     Case("C&O table", "chung_ooi_suite", "table", "Chung & Ooi §1.3 analytic Hertz table from the formulas"),
     Case("C&O T1", "chung_ooi_suite", "test1", "T1 elastic sphere-sphere impact vs Hertz"),
@@ -49,39 +57,12 @@ CASES = (
     Case("closed box", "energy", "closed_box", "energy audit of spheres in a closed box"),
     Case("rigid rotation", "objectivity", "rigid_rotation", "tangential history under a rigid rotation"),
     Case("load-unload", "objectivity", "load_unload", "tangential load-unload cycles: no energy created"),
+    _deviation("objectivity.rigid_rotation_kernel", "objectivity", "rigid_rotation_kernel",
+               "Known deviation (a row expected to FAIL): a rigid twist of the pair about the contact normal"),
+    _deviation("objectivity.tangential_loop", "objectivity", "tangential_loop",
+               "Known deviation (a row expected to FAIL): the total-form spring returns more work than it was given "
+               "around a non-proportional loop"),
 )
-
-#: modules whose ``CASES`` and ``KNOWN_ISSUES`` dicts ({name: function}) are read: cases they register that
-#: ``CASES`` does not list are added; a function in ``KNOWN_ISSUES`` documents a deviation of the package
-#: (its rows are expected to fail, and then do not fail the suite)
-CASE_MODULES = ("kinematics", "energy", "objectivity")
-
-
-def _first_line(fn, default: str) -> str:
-    return ((fn.__doc__ or "").strip().splitlines() or [default])[0]
-
-
-def all_cases() -> tuple[Case, ...]:
-    """``CASES`` plus the cases the other validation modules register, with ``known`` set for those in
-    their ``KNOWN_ISSUES``."""
-    known, extra = {}, []
-    for module in CASE_MODULES:
-        try:
-            mod = importlib.import_module(f"warp_dem.validation.{module}")
-        except ImportError:
-            continue  # CASES names it: running it reports the import error as a failing row
-        for key, fn in getattr(mod, "KNOWN_ISSUES", {}).items():
-            known[(module, fn.__name__)] = f"a deviation of the package documented by {key} (see its docstring)"
-        for table in ("CASES", "KNOWN_ISSUES"):
-            for key, fn in getattr(mod, table, {}).items():
-                extra.append(Case(key, module, fn.__name__, _first_line(fn, key)))
-    listed = {(c.module, c.function) for c in CASES}
-    out, seen = [], set()
-    for c in list(CASES) + [c for c in extra if (c.module, c.function) not in listed]:
-        if (c.module, c.function) not in seen:
-            seen.add((c.module, c.function))
-            out.append(replace(c, known=known.get((c.module, c.function), c.known)))
-    return tuple(out)
 
 
 #: documented deviations of the package: (case, quantity prefix, explanation). Failing rows that match are
@@ -114,11 +95,10 @@ def counts_as_failure(row: dict) -> bool:
 
 
 def find_case(name: str) -> Case:
-    cases = all_cases()
-    for c in cases:
+    for c in CASES:
         if c.name == name:
             return c
-    raise ValueError(f"no validation case {name!r}; known: {', '.join(c.name for c in cases)}")
+    raise ValueError(f"no validation case {name!r}; known: {', '.join(c.name for c in CASES)}")
 
 
 def load(case: Case):
@@ -153,10 +133,10 @@ def run_case(case: Case, precision: str = "float64", quick: bool = False):
 
 def run_suite(quick: bool = False, precision: str = "float64", with_float32: bool = True, cases=None,
               progress=None, command: str | None = None) -> dict:
-    """Run ``cases`` (default: ``all_cases()``) in ``precision``, then each again in float32 (a
+    """Run ``cases`` (default: ``CASES``) in ``precision``, then each again in float32 (a
     reported column, never failing). Returns {"rows", "curves", "summary"}; ``progress(text)`` is
     called before each case; ``command`` is recorded in the summary."""
-    cases = all_cases() if cases is None else [find_case(c) if isinstance(c, str) else c for c in cases]
+    cases = CASES if cases is None else [find_case(c) if isinstance(c, str) else c for c in cases]
     all_rows, curves, timing = [], {}, []
     t_start = time.perf_counter()
     for case in cases:
