@@ -51,3 +51,15 @@ def test_two_processes_are_bitwise_equal():
             "from test_determinism import digest; print(digest('float32', True))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
     assert out.stdout.strip().splitlines()[-1] == here
+
+
+def test_timed_steps_take_the_same_steps_as_step():
+    """The bench's per-stage profile (Simulation.timed_steps, eager) advances exactly as step() does."""
+    a = wd.Simulation(_scene(), precision="float64", check_every=250)
+    b = wd.Simulation(_scene(), precision="float64", check_every=250)
+    a.step(600)
+    stages = b.timed_steps(600)
+    assert b.steps == a.steps == 600 and stages["forces"]["calls"] == 600
+    assert stages["integrate"]["calls"] == 600 + 3 and stages["rebuild"]["calls"] == a.rebuilds - 1
+    for name in ("positions", "velocities", "angular_velocities"):
+        np.testing.assert_array_equal(b.get(name), a.get(name), err_msg=name)

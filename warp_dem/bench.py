@@ -74,27 +74,8 @@ def _peak_rss_bytes() -> int:
 
 
 def profile(sim: Simulation, steps: int) -> dict:
-    """Seconds per call of each phase over ``steps`` eager steps (no graph), device-synchronised."""
-    times = {"integrate": 0.0, "rebuild": 0.0, "forces": 0.0}
-    calls = {"integrate": 0, "rebuild": 0, "forces": 0}
-    n, dev = sim.model.num_particles, sim.device
-
-    def timed(name, fn):
-        wp.synchronize_device(dev)
-        t0 = time.perf_counter()
-        fn()
-        wp.synchronize_device(dev)
-        times[name] += time.perf_counter() - t0
-        calls[name] += 1
-
-    from . import diagnostics as dg
-    for _ in range(steps):
-        timed("integrate", lambda: wp.launch(sim._integrate, dim=n, inputs=sim._mid_args, device=dev))
-        if sim.status.numpy()[dg.REBUILD]:
-            timed("rebuild", sim._rebuild)
-        timed("forces", sim._launch_forces)
-    return {k: {"calls": calls[k], "seconds_per_call": times[k] / max(calls[k], 1), "seconds": times[k]}
-            for k in times}
+    """Seconds per call of each stage over ``steps`` eager steps (no graph), device-synchronised."""
+    return sim.timed_steps(steps)
 
 
 def run_bench(particles: int, steps: int = POUR_STEPS, precision: str = "float32", device: str = "cpu",

@@ -30,8 +30,9 @@ _STATE = ("positions", "velocities", "angular_velocities", "orientations", "forc
 _PREDICTED = ("velocities_predicted", "angular_velocities_predicted")
 
 
-def save(sim, path) -> None:
-    """Write everything ``sim`` needs to continue to ``path`` (.npz)."""
+def save(sim, path, internals: dict) -> None:
+    """Write everything ``sim`` needs to continue to ``path`` (.npz); ``internals``: the simulation's own
+    bookkeeping (energy budget, ...), a JSON-able dict it gets back from ``load``."""
     target = Path(path)
     if target.suffix != ".npz":
         raise ValueError(f"save: path={os.fspath(path)!r} must end in .npz")
@@ -45,9 +46,7 @@ def save(sim, path) -> None:
         return out
 
     meta = dict(format=FORMAT, version=VERSION, options=sim.options, dt=sim.dt, steps=sim.steps,
-                choice=sim.choice, energy_bound=sim._energy_bound, energy_scale=sim._energy_scale,
-                peak_overlap=list(sim._peak_overlap), grid_dims=list(c.dims), gravity=list(sc.gravity),
-                sorted_at=sim._sorted_at)
+                choice=sim.choice, grid_dims=list(c.dims), gravity=list(sc.gravity), internals=internals)
     data = {"meta": np.array(json.dumps(meta)), "slot_id": slot_id.astype(np.int64),
             "radii": sc.radii, "material": sc.material_index,
             "materials": np.array([[np.nan if getattr(mat, f) is None else getattr(mat, f) for f in _MATERIAL_FIELDS]
@@ -106,10 +105,16 @@ def _open(path):
 
 
 def load(path, device=None):
-    """Rebuild the simulation saved at ``path``; ``device`` overrides the saved one."""
+    """Rebuild the simulation saved at ``path`` (``device`` overrides the saved one); returns it and the
+    ``internals`` it was saved with."""
     from .simulation import Simulation
 
     meta, z = _open(path)
+    missing = [key for key in ("options", "dt", "steps", "choice", "grid_dims", "gravity", "internals")
+               if key not in meta]
+    if missing:
+        raise ValueError(f"load: path={os.fspath(path)!r} lacks {', '.join(missing)} in its metadata: not a complete "
+                         "checkpoint")
     try:
         mats = [Material(**{f: (None if f == "static_friction" and np.isnan(v) else float(v))
                             for f, v in zip(_MATERIAL_FIELDS, row)}) for row in z["materials"]]
@@ -130,7 +135,7 @@ def load(path, device=None):
     except KeyError as e:
         raise ValueError(f"load: path={os.fspath(path)!r} lacks {e}: not a complete checkpoint") from None
     _restore_arrays(sim, meta, z, slot_id, n)
-    return sim
+    return sim, meta["internals"]
 
 
 def _restore_arrays(sim, meta, z, slot_id, n):
@@ -170,6 +175,3 @@ def _restore_arrays(sim, meta, z, slot_id, n):
     sim.steps = int(meta["steps"])
     sim.time = sim.steps * sim.dt
     sim.choice = meta["choice"]
-    sim._energy_bound, sim._energy_scale = float(meta["energy_bound"]), float(meta["energy_scale"])
-    sim._peak_overlap = tuple(meta["peak_overlap"])
-    sim._sorted_at = int(meta["sorted_at"])

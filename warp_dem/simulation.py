@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import time
 
 import numpy as np
 import warp as wp
@@ -265,6 +266,38 @@ class Simulation:
             if self.resort_every and self.rebuilds - self._sorted_at >= self.resort_every:
                 self.resort()
 
+    def timed_steps(self, steps: int) -> dict:
+        """Advance ``steps`` steps like ``step`` but eagerly (no graph), with the device synchronised
+        around each stage, and return the time each took: {"integrate" | "rebuild" | "forces": {"calls",
+        "seconds", "seconds_per_call"}}. For profiling: the synchronisation and the host read of the
+        rebuild flag make it slower than ``step``."""
+        left = ck.integer("timed_steps: steps", steps, 1)
+        times = {name: [0, 0.0] for name in ("integrate", "rebuild", "forces")}
+
+        def timed(name, fn):
+            wp.synchronize_device(self.device)
+            t0 = time.perf_counter()
+            fn()
+            wp.synchronize_device(self.device)
+            times[name][0] += 1
+            times[name][1] += time.perf_counter() - t0
+
+        n = self.model.num_particles
+        while left > 0:
+            k = min(left, self.check_every)
+            for s in range(k):
+                args = self._open_args if s == 0 else self._mid_args
+                timed("integrate", lambda: wp.launch(self._integrate, dim=n, inputs=args, device=self.device))
+                if self.status.numpy()[dg.REBUILD]:
+                    timed("rebuild", self._rebuild)
+                timed("forces", self._launch_forces)
+            timed("integrate", self._close)
+            left -= k
+            self.steps += k
+            self.time = self.steps * self.dt
+            self._check(block=k)
+        return {name: {"calls": c, "seconds": t, "seconds_per_call": t / max(c, 1)} for name, (c, t) in times.items()}
+
     def _advance(self, k: int) -> None:
         g = self._graphs
         if g is None:
@@ -444,7 +477,8 @@ class Simulation:
         id, springs by (id, id) and (id, plane), storage order, options, step count and energy budget."""
         from . import checkpoint
 
-        checkpoint.save(self, path)
+        checkpoint.save(self, path, dict(energy_bound=self._energy_bound, energy_scale=self._energy_scale,
+                                         peak_overlap=list(self._peak_overlap), sorted_at=self._sorted_at))
 
     @staticmethod
     def load(path, device=None) -> "Simulation":
@@ -453,7 +487,10 @@ class Simulation:
         kick, so step(S) + step(S) equals step(2S) when S is a multiple of ``check_every``)."""
         from . import checkpoint
 
-        return checkpoint.load(path, device)
+        sim, internals = checkpoint.load(path, device)
+        sim._energy_bound, sim._energy_scale = float(internals["energy_bound"]), float(internals["energy_scale"])
+        sim._peak_overlap, sim._sorted_at = tuple(internals["peak_overlap"]), int(internals["sorted_at"])
+        return sim
 
     # --- reporting -----------------------------------------------------------------------------
     @property
