@@ -5,9 +5,10 @@ import warp as _wp
 _wp.config.log_level = _wp.LOG_WARNING  # no greeting or per-module compile messages
 
 from .diagnostics import SimulationError
+from .distributions import Radii
 from .materials import Material, pair_constants
 from .scene import Plane, Scene
 from .simulation import Simulation
 
-__all__ = ["Material", "Plane", "Scene", "Simulation", "SimulationError", "pair_constants"]
+__all__ = ["Material", "Plane", "Radii", "Scene", "Simulation", "SimulationError", "pair_constants"]
 __version__ = "0.1.0"

@@ -97,6 +97,45 @@ class Scene:
         self.planes.append(Plane(pt, nv / np.linalg.norm(nv), material))
         return len(self.planes) - 1
 
+    def add_box_fill(self, lower, upper, material: Material, radii=None, count=None, packing_fraction=None,
+                     seed: int = 0, velocity=(0.0, 0.0, 0.0), max_tries: int = 1000) -> range:
+        """Fill the box [lower, upper] [m] with spheres at random, none overlapping each other, a sphere
+        already in the scene or a plane: ``count`` spheres, or as many as give ``packing_fraction`` of the
+        box's volume. ``radii``: a number [m] or a ``warp_dem.Radii`` (values with weights, uniform, normal,
+        log-normal). Random sequential addition, largest first: it jams near a packing fraction of 0.38
+        for equal spheres, so denser beds are poured, not filled. Deterministic for a given ``seed``.
+        Returns the range of the new sphere ids."""
+        from .distributions import Radii
+
+        lo, hi = ck.vec3("add_box_fill: lower", lower), ck.vec3("add_box_fill: upper", upper)
+        if not (hi > lo).all():
+            raise ValueError(f"add_box_fill: upper={hi.tolist()} must exceed lower={lo.tolist()} on every axis")
+        if radii is None:
+            raise ValueError("add_box_fill: radii is required: a radius [m] or a warp_dem.Radii")
+        spec = Radii.of(radii)
+        box = hi - lo
+        if 2.0 * spec.hi > box.min():
+            raise ValueError(f"add_box_fill: radii up to {spec.hi:g} m do not fit in the box (smallest side "
+                             f"{box.min():g} m); allowed: diameters below the smallest side")
+        rng = np.random.default_rng(ck.integer("add_box_fill: seed", seed, 0))
+        tries = ck.integer("add_box_fill: max_tries", max_tries, 1)
+        v = ck.vec3("add_box_fill: velocity", velocity)
+        if (count is None) == (packing_fraction is None):
+            raise ValueError("add_box_fill: give exactly one of count and packing_fraction")
+        if count is not None:
+            r = spec.sample(ck.integer("add_box_fill: count", count, 1), rng)
+        else:
+            phi = ck.real("add_box_fill: packing_fraction", packing_fraction, 0.0, 0.5, lo_open=True, hi_open=True,
+                          allowed="0 < packing_fraction < 0.5 (random placement jams near 0.38)")
+            target = phi * float(np.prod(box))
+            r = np.empty(0)
+            while 4.0 / 3.0 * np.pi * np.sum(r**3) < target:
+                r = np.concatenate([r, spec.sample(max(16, int(target / spec.mean_volume() - len(r)) + 1), rng)])
+            r = r[: int(np.searchsorted(np.cumsum(4.0 / 3.0 * np.pi * r**3), target)) + 1]
+        r = np.sort(r)[::-1]  # largest first: the small ones fill the gaps
+        x = _random_placement(lo, hi, r, self.positions, self.radii, self.planes, rng, tries)
+        return self.add_spheres(x, r, material, velocities=np.tile(v, (len(r), 1)))
+
     def reordered(self, order: np.ndarray) -> "Scene":
         """A copy whose sphere k is this scene's sphere ``order[k]`` (same materials, planes, gravity)."""
         return dataclasses.replace(self, positions=self.positions[order], radii=self.radii[order],
@@ -111,3 +150,49 @@ class Scene:
             return np.zeros(3), np.zeros(3)
         r = self.radii[:, None]
         return (self.positions - r).min(0), (self.positions + r).max(0)
+
+
+def _random_placement(lo, hi, r, others_x, others_r, planes, rng, tries: int) -> np.ndarray:
+    """Centres for spheres of radii ``r`` [m], in order, drawn uniformly in [lo + r, hi - r] until one
+    overlaps nothing placed before it, no sphere (others_x, others_r) and no plane (centre at least r in
+    front). A hash of cells of the largest diameter finds the neighbours to test."""
+    cell = 2.0 * max(float(r.max()), float(others_r.max()) if len(others_r) else 0.0)
+    near = (others_x + others_r[:, None] > lo - cell).all(1) & (others_x - others_r[:, None] < hi + cell).all(1)
+    first = int(near.sum())
+    xs = np.empty((first + len(r), 3))  # the spheres to test against: those near the box, then the new ones
+    rs = np.empty(first + len(r))
+    grid: dict[tuple, list[int]] = {}
+    count = 0
+
+    def key(c):
+        return (int(c[0] // cell), int(c[1] // cell), int(c[2] // cell))
+
+    def insert(c, radius):
+        nonlocal count
+        grid.setdefault(key(c), []).append(count)
+        xs[count], rs[count] = c, radius
+        count += 1
+
+    for c, radius in zip(others_x[near], others_r[near]):
+        insert(c, radius)
+    offsets = [(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)]
+    points = np.array([p.point for p in planes]).reshape(-1, 3)
+    normals = np.array([p.normal for p in planes]).reshape(-1, 3)
+    offset_along = np.sum(points * normals, axis=1)
+    for k, radius in enumerate(r):
+        for _ in range(tries):
+            c = rng.uniform(lo + radius, hi - radius)
+            if len(normals) and (normals @ c - offset_along < radius).any():
+                continue
+            h = key(c)
+            idx = [j for a, b, e in offsets for j in grid.get((h[0] + a, h[1] + b, h[2] + e), ())]
+            if idx and np.any(np.linalg.norm(xs[idx] - c, axis=1) < rs[idx] + radius):
+                continue
+            insert(c, radius)
+            break
+        else:
+            raise ValueError(f"add_box_fill: placed {k} of {len(r)} spheres, then {tries} random tries found no free "
+                             "place for the next: the box is too full for random placement (it slows above a packing "
+                             "fraction of about 0.3 and jams near 0.38); lower count or packing_fraction, enlarge the "
+                             "box, or raise max_tries")
+    return xs[first:count]
