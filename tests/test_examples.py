@@ -42,6 +42,11 @@ def test_drop_pile_writes_usd_matching_the_state(tmp_path):
     sign = np.sign(np.sum(q_sim * q_usd, axis=1))[:, None]  # q and -q are the same rotation
     assert np.max(np.abs(q_usd * sign - q_sim)) < 2e-3
     np.testing.assert_allclose(data["radii"], sim.scene.radii, rtol=1e-6)
+    np.testing.assert_array_equal(data["materials"], sim.get("material"))  # per-instance primvars
+    opened = Usd.Stage.Open(str(out))  # held: a prim of a freed stage is invalid
+    pv = UsdGeom.PrimvarsAPI(opened.GetPrimAtPath("/World/Particles")).GetPrimvar("radius")
+    assert pv.GetInterpolation() == UsdGeom.Tokens.vertex
+    np.testing.assert_allclose(np.asarray(pv.Get()), sim.get("radii"), rtol=1e-6)
     # the spheres fell and came to rest on the floor, inside the box
     z = sim.state.numpy("positions")[:, 2]
     assert np.all(z > 0.5 * sim.scene.radii) and z.max() < 0.06

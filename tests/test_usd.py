@@ -50,6 +50,7 @@ def test_round_trip(tmp_path, suffix):
     assert d["fps"] == FPS and d["frames"] == F
     np.testing.assert_array_equal(d["ids"], np.arange(N))
     np.testing.assert_allclose(d["radii"], radii, rtol=1e-6)
+    np.testing.assert_array_equal(d["materials"], np.zeros(N))  # no materials given: all 0
     np.testing.assert_array_equal(d["positions"], frames[0].astype(np.float32))
     np.testing.assert_allclose(d["orientations"], frames[1], atol=2e-3)  # quath
     np.testing.assert_array_equal(d["velocities"], frames[2].astype(np.float32))

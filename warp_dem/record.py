@@ -98,7 +98,8 @@ def record(sim: Simulation, path, duration: float, fps: float = 60.0, progress: 
     bar = _Progress(frames) if progress else None
     writer = None
     try:
-        with UsdWriter(path, scene.radii, planes=planes, fps=1.0 / interval, bounds=scene.bounds()) as writer:
+        with UsdWriter(path, scene.radii, planes=planes, fps=1.0 / interval, bounds=scene.bounds(),
+                       materials=scene.material_index) as writer:
             writer.write_frame(*_frame(sim))
             for k in range(frames):
                 t0 = time.perf_counter()

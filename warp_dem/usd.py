@@ -152,7 +152,7 @@ class UsdWriter:
     up_axis: "Z" or "Y", stage metadata only (coordinates are written as given).
     """
 
-    def __init__(self, path, radii, planes=(), fps=60.0, save_every=10, bounds=None, up_axis="Z"):
+    def __init__(self, path, radii, planes=(), fps=60.0, save_every=10, bounds=None, up_axis="Z", materials=None):
         self._path = writable_file("path", path, SUFFIXES)
         radii = checks.real_array("radii", radii)  # rejects bools and strings that asarray would take
         if radii.ndim != 1 or radii.size == 0:
@@ -189,6 +189,17 @@ class UsdWriter:
         pi.CreateProtoIndicesAttr(Vt.IntArray.FromNumpy(np.zeros(self._n, np.int32)))
         pi.CreateIdsAttr(Vt.Int64Array.FromNumpy(np.arange(self._n, dtype=np.int64)))
         pi.CreateScalesAttr(Vt.Vec3fArray.FromNumpy(np.repeat(radii[:, None], 3, 1).astype(np.float32)))
+        # per-instance primvars, so a viewer can colour or filter by them: the radius [m] and the index of
+        # the material in the scene's list (0 for all without ``materials``)
+        api = UsdGeom.PrimvarsAPI(pi.GetPrim())
+        api.CreatePrimvar("radius", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex).Set(
+            Vt.FloatArray.FromNumpy(radii.astype(np.float32)))
+        mat = np.zeros(self._n, np.int64) if materials is None else checks.real_array("materials", materials,
+                                                                                     (self._n,))
+        if (mat < 0).any() or (mat != np.round(mat)).any():
+            raise ValueError("materials: expected (N,) indices >= 0 into the scene's materials")
+        api.CreatePrimvar("materialIndex", Sdf.ValueTypeNames.IntArray, UsdGeom.Tokens.vertex).Set(
+            Vt.IntArray.FromNumpy(mat.astype(np.int32)))
         self._attrs = (pi.CreatePositionsAttr(), pi.CreateOrientationsAttr(),
                        pi.CreateVelocitiesAttr(), pi.CreateAngularVelocitiesAttr(),
                        pi.CreateExtentAttr())
@@ -323,6 +334,13 @@ def _open_stage(path):
     return stage
 
 
+def _primvar(pi, name, dtype, n):
+    """A per-instance primvar's values (files from before it was written: zeros)."""
+    pv = UsdGeom.PrimvarsAPI(pi.GetPrim()).GetPrimvar(name)
+    value = pv.Get() if pv and pv.HasValue() else None
+    return np.zeros(n, dtype) if value is None else np.asarray(value, dtype)
+
+
 def read_usd(path):
     """Read a file written by UsdWriter back into numpy arrays (SI units, rad/s, xyzw quaternions)."""
     stage = _open_stage(path)
@@ -341,6 +359,7 @@ def read_usd(path):
         "frames": len(times),
         "ids": ids,
         "radii": np.asarray(pi.GetScalesAttr().Get(), np.float64)[:, 0],
+        "materials": _primvar(pi, "materialIndex", np.int64, ids.size),
         "positions": samples(pi.GetPositionsAttr(), np.float32, 3),
         "orientations": samples(pi.GetOrientationsAttr(), np.float32, 4),
         "velocities": samples(pi.GetVelocitiesAttr(), np.float32, 3),
