@@ -242,3 +242,18 @@ def test_simulation_error_leaves_an_inspectable_state():
         sim.step(100)
     assert sim.steps == 10 and err.value.step <= sim.steps  # state at the end of the checked block
     assert sim.state.numpy("positions").shape == (2, 3)
+
+
+def test_options_come_as_keywords_or_as_one_record_checked_alike():
+    scene = _head_on(0.0)
+    a = wd.Simulation(scene, precision="float64", max_overlap=0.3)
+    b = wd.Simulation(scene, wd.Options(precision="float64", max_overlap=0.3))
+    assert a.options == b.options and a.options.dt == a.dt and a.options.integrator == "verlet"
+    with pytest.raises(TypeError, match="unknown option 'max_neighbours'"):
+        wd.Simulation(scene, max_neighbours=8)  # a typo is not silently ignored
+    with pytest.raises(TypeError, match="not both"):
+        wd.Simulation(scene, wd.Options(), dt=1e-6)
+    with pytest.raises(TypeError, match="options=1e-06 must be a warp_dem.Options"):
+        wd.Simulation(scene, 1e-6)  # dt given by position
+    with pytest.raises(ValueError, match="max_overlap=0"):
+        wd.Options(max_overlap=0)

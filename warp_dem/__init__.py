@@ -7,8 +7,9 @@ _wp.config.log_level = _wp.LOG_WARNING  # no greeting or per-module compile mess
 from .diagnostics import SimulationError
 from .distributions import Radii
 from .materials import Material, pair_constants
+from .options import Options
 from .scene import Plane, Scene
 from .simulation import Simulation
 
-__all__ = ["Material", "Plane", "Radii", "Scene", "Simulation", "SimulationError", "pair_constants"]
+__all__ = ["Material", "Options", "Plane", "Radii", "Scene", "Simulation", "SimulationError", "pair_constants"]
 __version__ = "0.1.0"

@@ -9,6 +9,7 @@ stopped. Written atomically (``files.atomic_path``): a crash mid-save leaves the
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import zipfile
@@ -19,6 +20,7 @@ import numpy as np
 from . import diagnostics as dg
 from .files import atomic_path
 from .materials import Material
+from .options import Options
 from .scene import Scene
 
 FORMAT = "warp_dem checkpoint"
@@ -45,7 +47,7 @@ def save(sim, path, internals: dict) -> None:
         out[slot_id] = a
         return out
 
-    meta = dict(format=FORMAT, version=VERSION, options=sim.options, dt=sim.dt, steps=sim.steps,
+    meta = dict(format=FORMAT, version=VERSION, options=dataclasses.asdict(sim.options), dt=sim.dt, steps=sim.steps,
                 choice=sim.choice, grid_dims=list(c.dims), gravity=list(sc.gravity), internals=internals)
     data = {"meta": np.array(json.dumps(meta)), "slot_id": slot_id.astype(np.int64),
             "radii": sc.radii, "material": sc.material_index,
@@ -56,7 +58,7 @@ def save(sim, path, internals: dict) -> None:
             "plane_material": np.array([-1 if p.material is None else sc.materials.index(p.material)
                                         for p in sc.planes], dtype=np.int64),
             "status": sim.status.numpy(), "position_at_build": by_id(c.position_at_build.numpy())}
-    for name in _STATE + (_PREDICTED if m.features.predicted else ()):
+    for name in _STATE + (_PREDICTED if sim.integrator == "verlet_predicted" else ()):
         data[name] = by_id(getattr(st, name).numpy())
     # pairs: the listed slots of each owner, as (owner id, partner id, slot), with their springs
     count = np.minimum(c.neighbor_count.numpy(), k)
@@ -129,9 +131,9 @@ def load(path, device=None):
         for point, normal, mk in zip(z["plane_point"], z["plane_normal"], z["plane_material"]):
             scene.add_plane(point, normal, None if mk < 0 else mats[mk])
         opt = dict(meta["options"])
-        dev = opt.pop("device") if device is None else device
-        sim = Simulation(scene, dt=meta["dt"], device=dev, **opt,
-                         _restore={"order": slot_id, "dims": meta["grid_dims"]})
+        if device is not None:
+            opt["device"] = device
+        sim = Simulation(scene, Options(**opt), _restore={"order": slot_id, "dims": meta["grid_dims"]})
     except KeyError as e:
         raise ValueError(f"load: path={os.fspath(path)!r} lacks {e}: not a complete checkpoint") from None
     _restore_arrays(sim, meta, z, slot_id, n)
@@ -146,7 +148,7 @@ def _restore_arrays(sim, meta, z, slot_id, n):
     def stored(a):  # id order -> storage order
         return np.ascontiguousarray(a[slot_id])
 
-    for name in _STATE + (_PREDICTED if m.features.predicted else ()):
+    for name in _STATE + (_PREDICTED if sim.integrator == "verlet_predicted" else ()):
         getattr(st, name).assign(stored(z[name]))
     c.position_at_build.assign(stored(z["position_at_build"]))
     k = c.capacity

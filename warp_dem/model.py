@@ -26,13 +26,7 @@ class Features:
     walls: bool  # the scene has planes
     damping: str  # "restitution" or "viscous"
     rolling: str = ""  # "", "cdt" or "epsd2": rolling resistance, compiled in only when some mu_r > 0
-    integrator: str = "verlet"  # "verlet", "euler" (symplectic) or "verlet_predicted"
     single_material: bool = False  # one pair-constant row for every contact: no per-pair lookups
-
-    @property
-    def predicted(self) -> bool:
-        """Dashpots see a predicted full-step velocity v_(n+1/2) + dt/2 a_n instead of v_(n+1/2)."""
-        return self.integrator == "verlet_predicted"
 
     @property
     def rotation(self) -> bool:
@@ -110,7 +104,7 @@ class Model:
     """Static arrays of a simulation (shapes, dtypes and units stated where they are made)."""
 
     def __init__(self, scene: Scene, precision: str = "float32", damping: str = "restitution", device="cpu",
-                 rolling: str = "epsd2", integrator: str = "verlet", specialize: bool = True):
+                 rolling: str = "epsd2", specialize: bool = True):
         if precision not in ("float32", "float64"):
             raise ValueError(f"precision={precision!r}; allowed: 'float32', 'float64'")
         if scene.num_spheres == 0:
@@ -130,11 +124,10 @@ class Model:
         rolls = any(c.rolling_friction > 0 for row in pairs + walls for c in row)
         if specialize:  # compile only the physics the scene uses
             self.features = Features(scalar=scalar, friction=friction, walls=npl > 0, damping=damping,
-                                     rolling=rolling if rolls else "", integrator=integrator,
-                                     single_material=nm == 1)
+                                     rolling=rolling if rolls else "", single_material=nm == 1)
         else:  # the general kernels, for measuring what the specialisation saves
             self.features = Features(scalar=scalar, friction=True, walls=True, damping=damping, rolling=rolling,
-                                     integrator=integrator, single_material=False)
+                                     single_material=False)
         self.device = device
         self.num_particles = scene.num_spheres
         self.num_materials = nm

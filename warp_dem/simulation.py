@@ -19,46 +19,31 @@ from . import diagnostics as dg
 from .contacts import Contacts, spatial_order
 from .integrate import make_integrate_kernel
 from .model import Model, check_precision
+from .options import Options
 from .physics.forces import make_force_kernel
 from .scene import Scene
 from .state import State
 from .timestep import accuracy_choice, automatic_dt, expected_impact_speed, fall_heights, peak_overlap
 
 
-INTEGRATORS = ("verlet", "euler", "verlet_predicted")
-
-
-def _check_options(scene, dt, device, skin, max_neighbors, max_overlap, check_every, energy_tolerance, rolling,
-                   damping, integrator, accuracy, damping_reference_speed, precision, use_graph, specialize,
-                   resort_every):
-    """Reject bad options with the parameter, its value and the allowed range, before any kernel runs.
-    Returns the Warp device."""
+def _options(scene, options, keywords) -> Options:
+    """The options of a new Simulation, from an ``Options`` or from keywords, checked."""
     if not isinstance(scene, Scene):
         raise TypeError(f"Simulation: scene={scene!r} must be a warp_dem.Scene, not {type(scene).__name__}")
-    ck.choice("Simulation: integrator", integrator, (None,) + INTEGRATORS)
-    ck.choice("Simulation: rolling", rolling, ("cdt", "epsd2"))
-    ck.choice("Simulation: precision", precision, ("float32", "float64"))
-    ck.choice("Simulation: damping", damping, ("restitution", "viscous"))
-    ck.flag("Simulation: use_graph", use_graph)
-    ck.flag("Simulation: specialize", specialize)
-    for name, val, lo, hi, lo_open, allowed in [
-            ("dt", dt, 0.0, None, True, "> 0 s, or None for automatic"),
-            ("skin", skin, 0.0, None, False, ">= 0 m, or None"),
-            ("damping_reference_speed", damping_reference_speed, 0.0, None, True, "> 0 m/s, or None"),
-            ("accuracy", accuracy, 0.0, 1.0, True, "0 < accuracy < 1, or None")]:
-        if val is not None:
-            ck.real(f"Simulation: {name}", val, lo, hi, lo_open=lo_open, hi_open=name == "accuracy", allowed=allowed)
-    for name, val in (("max_neighbors", max_neighbors), ("resort_every", resort_every)):
-        if val is not None:
-            ck.integer(f"Simulation: {name}", val, 1, allowed=">= 1, or None")
-    ck.real("Simulation: max_overlap", max_overlap, 0.0, 1.0, lo_open=True, allowed="0 < max_overlap <= 1")
-    ck.integer("Simulation: check_every", check_every, 1)
-    ck.real("Simulation: energy_tolerance", energy_tolerance, 0.0, lo_open=True, allowed="> 0")
-    if accuracy is not None and (dt is not None or integrator is not None):
-        raise ValueError("Simulation: accuracy= picks dt and integrator; give either accuracy or dt/integrator")
+    if options is None:
+        allowed = [f.name for f in dataclasses.fields(Options)]
+        unknown = sorted(set(keywords) - set(allowed))
+        if unknown:
+            raise TypeError(f"Simulation: unknown option {unknown[0]!r}; allowed: {', '.join(allowed)}")
+        options = Options(**keywords)
+    elif keywords:
+        raise TypeError(f"Simulation: give an Options or keywords ({', '.join(sorted(keywords))}), not both")
+    elif not isinstance(options, Options):
+        raise TypeError(f"Simulation: options={options!r} must be a warp_dem.Options (give dt= and the others "
+                        "by keyword)")
     if scene.num_spheres == 0:
         raise ValueError("Simulation: scene has no spheres; add some with Scene.add_spheres")
-    return ck.device("Simulation: device", device)
+    return options
 
 
 def _check_capacity(max_neighbors: int, n: int, bytes_per_slot: int, device, most_useful: int) -> None:
@@ -87,56 +72,29 @@ def _check_dt(dt: float, np_scalar, source: str) -> float:
 class Simulation:
     """A running DEM simulation of a ``Scene``.
 
-    dt: time step [s]; None picks min(0.2 t_R, t_H/20) (see ``timestep.automatic_dt``).
-    precision: "float32" or "float64" for the state and the contact history.
-    integrator: "verlet" (velocity Verlet; dashpots see the half-step velocity, as LAMMPS/LIGGGHTS),
-        "verlet_predicted" (dashpots see v_(n+1/2) + dt/2 a_n, closer to the full-step velocity) or
-        "euler" (symplectic Euler: kick with the old forces, then drift).
-    specialize: compile only the physics the scene uses (no tangential history without friction, no spin
-        integration without torques, no rolling resistance without mu_r, no wall code without walls, no
-        per-pair lookups with one material); False compiles the general kernels (same results).
-    accuracy: instead of dt and integrator, a target error (restitution of damped impacts, energy per
-        impact of elastic ones); the cheapest dt and integrator that meet it are picked from the measured
-        error laws (timestep.accuracy_choice) and stated in ``sim.choice``.
-    rolling: rolling-resistance model when some material has rolling_friction > 0: "epsd2" (elastic-plastic
-        spring, holds a sphere at rest) or "cdt" (constant directional torque); see physics/rolling.py.
-    damping: "restitution" (Tsuji form, e independent of impact speed) or "viscous" (the seed
-        paper's constant coefficient, tuned to give e at ``damping_reference_speed``, default the
-        fastest expected impact speed).
-    skin: neighbour-list skin [m] (default 0.4 x the largest radius); max_neighbors: slots per particle
-        (default 16 for equal spheres, more for polydisperse); max_overlap: stop when an overlap exceeds
-        this fraction of the smaller radius; check_every: steps between host-side checks.
-    resort_every: re-sort the particles into cell order (``resort``) at the first check after this many
-        neighbour-list builds; None (default) sorts once, here.
+    ``Simulation(scene, dt=..., precision=..., ...)`` takes its options as keywords, or as one
+    ``warp_dem.Options`` (options.py documents each); ``sim.options`` holds them as resolved.
 
-    Particles are stored in the hash grid's cell order, sorted once here: internal particle k is the
-    scene's sphere ``order[k]``. ``state.numpy(name)`` and every message use the scene's numbering.
+    Particles are stored in the hash grid's cell order (storage order, an internal detail): slot k holds
+    id ``order[k]``. ``get``, ``set``, ``ids`` and every message speak ids.
     """
 
-    def __init__(self, scene: Scene, dt: float | None = None, device: str = "cpu", precision: str = "float32",
-                 damping: str = "restitution", skin: float | None = None, max_neighbors: int | None = None,
-                 max_overlap: float = 0.25, damping_reference_speed: float | None = None,
-                 check_every: int = 500, use_graph: bool = True, rolling: str = "epsd2",
-                 energy_tolerance: float = 0.01, integrator: str | None = None, specialize: bool = True,
-                 accuracy: float | None = None, resort_every: int | None = None, _restore: dict | None = None):
-        self.device = _check_options(scene=scene, dt=dt, device=device, skin=skin, max_neighbors=max_neighbors,
-                                     max_overlap=max_overlap, check_every=check_every,
-                                     energy_tolerance=energy_tolerance, rolling=rolling, damping=damping,
-                                     integrator=integrator, accuracy=accuracy,
-                                     damping_reference_speed=damping_reference_speed, precision=precision,
-                                     use_graph=use_graph, specialize=specialize, resort_every=resort_every)
-        integrator = integrator or "verlet"
+    def __init__(self, scene: Scene, options: Options | None = None, *, _restore: dict | None = None, **keywords):
+        o = _options(scene, options, keywords)
+        self.device = wp.get_device(o.device)
+        integrator = o.integrator or "verlet"
+        precision, dt, accuracy = o.precision, o.dt, o.accuracy
         self.scene = scene
         r_max = float(scene.radii.max())
-        self.skin = 0.4 * r_max if skin is None else float(skin)
+        self.skin = 0.4 * r_max if o.skin is None else float(o.skin)
         # particles are stored in the hash grid's cell order (memory locality); order[k] is the scene
         # index of internal particle k, and state.numpy() / error messages use the scene's numbering
-        check_precision(scene, precision, damping)  # before the sort's kernel runs
+        check_precision(scene, precision, o.damping)  # before the sort's kernel runs
         # (_restore: Simulation.load gives the storage order and grid of the run it resumes, for the same bits)
         self.order = (spatial_order(scene.positions, 2.0 * r_max, self.device) if _restore is None  # any skin
                       else np.asarray(_restore["order"], dtype=np.int64))
         scene = self._scene = scene.reordered(self.order)
-        self.model = Model(scene, precision, damping, self.device, rolling, integrator, specialize)
+        self.model = Model(scene, precision, o.damping, self.device, o.rolling, o.specialize)
         np_s = np.float64 if precision == "float64" else np.float32
         auto_dt, self.rayleigh_time = automatic_dt(self.model, scene)
         if dt is None:
@@ -147,24 +105,26 @@ class Simulation:
         if accuracy is not None:
             self.dt, integrator, self.choice = accuracy_choice(self.model, scene, float(accuracy))
             self.dt = _check_dt(self.dt, np_s, f"from accuracy={accuracy}")
-            self.model.features = dataclasses.replace(self.model.features, integrator=integrator)
-        self.state = State(self.model, scene, self.order)
+        self.integrator = integrator
+        predicted = integrator == "verlet_predicted"
+        self.state = State(self.model, scene, self.order, predicted)
         m, f = self.model, self.model.features
         ratio = m.radius_max / m.radius_min
+        max_neighbors = o.max_neighbors
         if max_neighbors is None:
             max_neighbors = 16 if ratio < 1.05 else int(min(16 * np.ceil(ratio) ** 2, 256))
         vec_bytes = 3 * np.dtype(np_s).itemsize
         # by volume, the most spheres of the smallest radius (shrunk by the allowed overlap) whose centres
         # fit within reach + skin of the largest one
-        shrunk = (1.0 - min(max_overlap, 0.5)) * m.radius_min
+        shrunk = (1.0 - min(o.max_overlap, 0.5)) * m.radius_min
         most = int(np.ceil(((2.0 * m.radius_max + self.skin + m.radius_min) / shrunk) ** 3))
         _check_capacity(int(max_neighbors), m.num_particles,
                         4 + vec_bytes * (int(f.friction) + int(f.rolling_history)), self.device, max(most, 1))
-        self.contacts = Contacts(m, self.skin, max_neighbors, self.dt, float(max_overlap))
+        self.contacts = Contacts(m, self.skin, max_neighbors, self.dt, float(o.max_overlap))
         self.contacts.size_grid(scene.positions, None if _restore is None else _restore["dims"])
-        self.max_overlap = float(max_overlap)
-        self.check_every = int(check_every)
-        v_ref = damping_reference_speed or max(expected_impact_speed(scene), 1e-3)
+        self.max_overlap = float(o.max_overlap)
+        self.check_every = int(o.check_every)
+        v_ref = o.damping_reference_speed or max(expected_impact_speed(scene), 1e-3)
         self.damping_reference_speed = float(v_ref)
         # (Hertz peak overlap / radius, speed) at the fastest expected impact: tells a physical overlap
         # (too soft a material) from one that a smaller dt would remove
@@ -177,8 +137,8 @@ class Simulation:
         self.status = wp.array(status, dtype=wp.int32, device=self.device)
 
         s = f.scalar
-        self._integrate = make_integrate_kernel(s, rotation=f.rotation, predict=f.predicted)
-        self._forces = make_force_kernel(f)
+        self._integrate = make_integrate_kernel(s, rotation=f.rotation, predict=predicted)
+        self._forces = make_force_kernel(f, predicted)
         st, c = self.state, self.contacts
         self._force_args = [m.particle_radius, m.particle_mass, m.particle_material, m.pair_constants,
                             m.num_materials, m.plane_point, m.plane_normal, m.wall_constants, m.num_planes,
@@ -201,7 +161,7 @@ class Simulation:
         self._open_args = integrate_args(self.dt if euler else 0.5 * self.dt, self.dt)
         self._mid_args = integrate_args(self.dt, self.dt)
         self._close_args = integrate_args(0.0 if euler else 0.5 * self.dt, 0.0)
-        if f.predicted:  # at t = 0 the dashpots see the initial velocities
+        if predicted:  # at t = 0 the dashpots see the initial velocities
             wp.copy(st.velocities_predicted, st.velocities)
             wp.copy(st.angular_velocities_predicted, st.angular_velocities)
         # initial neighbour list and forces at t = 0
@@ -210,18 +170,15 @@ class Simulation:
         self._check(initial=True)
         self._energy_kernel = dg.make_energy_kernel(s)
         self._energy = wp.zeros(1, dtype=wp.float64, device=self.device)
-        self.energy_tolerance = float(energy_tolerance)
+        self.energy_tolerance = float(o.energy_tolerance)
         self._energy_bound, self._energy_scale = self._energy_budget()
         # the options in effect, resolved (what Simulation.load needs to rebuild this run exactly)
-        self.options = dict(precision=precision, damping=damping, rolling=rolling, integrator=integrator,
-                            specialize=bool(specialize), use_graph=bool(use_graph), skin=self.skin,
-                            max_neighbors=int(max_neighbors), max_overlap=self.max_overlap,
-                            check_every=self.check_every, energy_tolerance=self.energy_tolerance,
-                            damping_reference_speed=self.damping_reference_speed, device=str(self.device),
-                            resort_every=resort_every)
-        self.resort_every, self._sorted_at = resort_every, self.rebuilds
+        self.options = dataclasses.replace(o, dt=self.dt, integrator=integrator, accuracy=None, skin=self.skin,
+                                           max_neighbors=int(max_neighbors), device=str(self.device),
+                                           damping_reference_speed=self.damping_reference_speed)
+        self.resort_every, self._sorted_at = o.resort_every, self.rebuilds
         self._graphs = None
-        if use_graph:
+        if o.use_graph:
             self._graphs = self._capture()
 
     # --- the algorithm -------------------------------------------------------------------------

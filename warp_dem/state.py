@@ -17,7 +17,7 @@ class State:
     ``numpy(name)`` returns an array in the scene's order.
     """
 
-    def __init__(self, model: Model, scene: Scene, order: np.ndarray):
+    def __init__(self, model: Model, scene: Scene, order: np.ndarray, predicted: bool = False):
         self.order = np.asarray(order)  # (N,) scene index of each internal particle
         # (N,) int32: the id of the particle in each storage slot (ids: the scene's sphere indices). Every
         # array here and in the model is in storage order, an internal detail: Simulation.get speaks ids
@@ -34,7 +34,7 @@ class State:
         self.forces = wp.zeros(n, dtype=f.vec3, device=dev)  # N, contact forces (gravity is added when integrating)
         self.torques = wp.zeros(n, dtype=f.vec3, device=dev)  # N m
         # predicted full-step velocities the dashpots see ("verlet_predicted" only; length 1 otherwise)
-        npred = n if f.predicted else 1
+        npred = n if predicted else 1
         self.velocities_predicted = wp.zeros(npred, dtype=f.vec3, device=dev)  # m/s
         self.angular_velocities_predicted = wp.zeros(npred, dtype=f.vec3, device=dev)  # rad/s
 

@@ -17,10 +17,11 @@ from .walls import make_plane_law
 
 
 @functools.cache
-def make_force_kernel(features: Features):
+def make_force_kernel(features: Features, predicted: bool = False):
+    """``predicted``: the dashpots see the predicted full-step velocities ("verlet_predicted")."""
     scalar, vec3, pvec = features.scalar, features.vec3, features.pair_vec
     friction, walls = features.friction, features.walls
-    predicted, single = features.predicted, features.single_material
+    single = features.single_material
     pair_law = make_pair_law(scalar, friction, features.damping, damper_velocity=True)
     plane_law = make_plane_law(scalar, friction, features.damping, damper_velocity=True)
     rolling = bool(features.rolling)

@@ -1,0 +1,83 @@
+"""Solver options: one keyword-only record, checked when it is made (before any kernel runs).
+
+``Simulation(scene, dt=..., precision=...)`` builds one from its keywords; ``Simulation(scene, options)``
+takes one made beforehand. ``sim.options`` is the record in effect, resolved: dt, integrator, skin,
+max_neighbors and damping_reference_speed as chosen, ``accuracy`` turned into them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from . import checks as ck
+
+INTEGRATORS = ("verlet", "euler", "verlet_predicted")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Options:
+    """dt: time step [s]; None picks min(0.2 t_R, t_H/20) (``timestep.automatic_dt``).
+    device: a Warp device on this machine ("cpu", "cuda:0"). precision: "float32" or "float64" for the
+    state and the contact history.
+    integrator: "verlet" (velocity Verlet; dashpots see the half-step velocity, as LAMMPS/LIGGGHTS),
+        "verlet_predicted" (dashpots see v_(n+1/2) + dt/2 a_n, closer to the full-step velocity) or
+        "euler" (symplectic Euler: kick with the old forces, then drift); None: "verlet".
+    accuracy: instead of dt and integrator, a target error (restitution of damped impacts, energy per
+        impact of elastic ones); the cheapest dt and integrator that meet it are picked from the measured
+        error laws (``timestep.accuracy_choice``) and stated in ``sim.choice``.
+    damping: "restitution" (Tsuji form, e independent of impact speed) or "viscous" (the seed paper's
+        constant coefficient, tuned to give e at ``damping_reference_speed``, default the fastest
+        expected impact speed).
+    rolling: rolling-resistance model where some material has rolling_friction > 0: "epsd2" (elastic-
+        plastic spring, holds a sphere at rest) or "cdt" (constant directional torque).
+    specialize: compile only the physics the scene uses; False compiles the general kernels (same results).
+    skin: neighbour-list skin [m] (None: 0.4 x the largest radius); max_neighbors: slots per particle
+        (None: 16 for equal spheres, more for polydisperse); max_overlap: stop when an overlap exceeds this
+        fraction of the smaller radius; check_every: steps between host-side checks; energy_tolerance:
+        the energy detector's allowance, a fraction of the scene's energy scale; use_graph: replay the
+        steps from captured graphs; resort_every: re-sort the particles into cell order at the first
+        check after this many list builds (None: sort once, when built).
+    """
+
+    dt: float | None = None
+    device: object = "cpu"
+    precision: str = "float32"
+    integrator: str | None = None
+    accuracy: float | None = None
+    damping: str = "restitution"
+    damping_reference_speed: float | None = None
+    rolling: str = "epsd2"
+    specialize: bool = True
+    skin: float | None = None
+    max_neighbors: int | None = None
+    max_overlap: float = 0.25
+    check_every: int = 500
+    energy_tolerance: float = 0.01
+    use_graph: bool = True
+    resort_every: int | None = None
+
+    def __post_init__(self):
+        name = "Simulation: {}".format  # the options are given to Simulation; messages say so
+        ck.choice(name("integrator"), self.integrator, (None,) + INTEGRATORS)
+        ck.choice(name("rolling"), self.rolling, ("cdt", "epsd2"))
+        ck.choice(name("precision"), self.precision, ("float32", "float64"))
+        ck.choice(name("damping"), self.damping, ("restitution", "viscous"))
+        ck.flag(name("use_graph"), self.use_graph)
+        ck.flag(name("specialize"), self.specialize)
+        for field, lo, hi, lo_open, allowed in [
+                ("dt", 0.0, None, True, "> 0 s, or None for automatic"),
+                ("skin", 0.0, None, False, ">= 0 m, or None"),
+                ("damping_reference_speed", 0.0, None, True, "> 0 m/s, or None"),
+                ("accuracy", 0.0, 1.0, True, "0 < accuracy < 1, or None")]:
+            value = getattr(self, field)
+            if value is not None:
+                ck.real(name(field), value, lo, hi, lo_open=lo_open, hi_open=field == "accuracy", allowed=allowed)
+        for field in ("max_neighbors", "resort_every"):
+            if getattr(self, field) is not None:
+                ck.integer(name(field), getattr(self, field), 1, allowed=">= 1, or None")
+        ck.real(name("max_overlap"), self.max_overlap, 0.0, 1.0, lo_open=True, allowed="0 < max_overlap <= 1")
+        ck.integer(name("check_every"), self.check_every, 1)
+        ck.real(name("energy_tolerance"), self.energy_tolerance, 0.0, lo_open=True, allowed="> 0")
+        if self.accuracy is not None and (self.dt is not None or self.integrator is not None):
+            raise ValueError("Simulation: accuracy= picks dt and integrator; give either accuracy or dt/integrator")
+        ck.device(name("device"), self.device)
