@@ -51,17 +51,11 @@ class Radii:
 
     @staticmethod
     def normal(mean, std, lo, hi) -> "Radii":
-        lo, hi = _bounds("Radii.normal", lo, hi)
-        m = ck.real("Radii.normal: mean", mean, lo, hi, allowed=f"within [lo, hi] = [{lo:g}, {hi:g}] m")
-        s = ck.real("Radii.normal: std", std, 0.0, lo_open=True, allowed="> 0 m")
-        return Radii("normal", lo=lo, hi=hi, center=m, spread=s)
+        return _cut("normal", ("mean", mean), ("std", std, "> 0 m"), lo, hi)
 
     @staticmethod
     def lognormal(median, sigma, lo, hi) -> "Radii":
-        lo, hi = _bounds("Radii.lognormal", lo, hi)
-        m = ck.real("Radii.lognormal: median", median, lo, hi, allowed=f"within [lo, hi] = [{lo:g}, {hi:g}] m")
-        s = ck.real("Radii.lognormal: sigma", sigma, 0.0, lo_open=True, allowed="> 0")
-        return Radii("lognormal", lo=lo, hi=hi, center=m, spread=s)
+        return _cut("lognormal", ("median", median), ("sigma", sigma, "> 0"), lo, hi)
 
     @staticmethod
     def of(radii) -> "Radii":
@@ -101,3 +95,13 @@ def _bounds(who: str, lo, hi) -> tuple[float, float]:
     lo = ck.real(f"{who}: lo", lo, 0.0, lo_open=True, allowed="> 0 m")
     hi = ck.real(f"{who}: hi", hi, lo, allowed=f">= lo ({lo:g} m)")
     return lo, hi
+
+
+def _cut(kind: str, center, spread, lo, hi) -> Radii:
+    """A distribution cut to [lo, hi]: ``center`` (name, value [m]) inside it, ``spread`` (name, value,
+    allowed) > 0."""
+    who = f"Radii.{kind}"
+    lo, hi = _bounds(who, lo, hi)
+    c = ck.real(f"{who}: {center[0]}", center[1], lo, hi, allowed=f"within [lo, hi] = [{lo:g}, {hi:g}] m")
+    w = ck.real(f"{who}: {spread[0]}", spread[1], 0.0, lo_open=True, allowed=spread[2])
+    return Radii(kind, lo=lo, hi=hi, center=c, spread=w)
