@@ -257,3 +257,40 @@ def test_options_come_as_keywords_or_as_one_record_checked_alike():
         wd.Simulation(scene, 1e-6)  # dt given by position
     with pytest.raises(ValueError, match="max_overlap=0"):
         wd.Options(max_overlap=0)
+
+
+def _by_hand(**fields):
+    base = dict(positions=np.zeros((1, 3)), radii=np.array([R]), velocities=np.zeros((1, 3)),
+                angular_velocities=np.zeros((1, 3)), material_index=np.zeros(1, np.int32), materials=[STEEL])
+    return wd.Scene(**{**base, **fields})
+
+
+@pytest.mark.parametrize("fields, error, text", [
+    (dict(radii=np.array([-R])), ValueError, "radii"),
+    (dict(radii=np.array([R, R])), ValueError, "positions must have shape"),
+    (dict(materials=["steel"]), TypeError, r"materials\[0\]"),
+    (dict(material_index=np.array([2], np.int32)), ValueError, "material_index"),
+    (dict(planes=[(0, 0, 1)]), TypeError, r"planes\[0\]"),
+    (dict(velocities=np.full((1, 3), np.nan)), ValueError, "velocities")])
+def test_a_scene_built_from_its_fields_is_checked_too(fields, error, text):
+    with pytest.raises(error, match=text):
+        _by_hand(**fields)
+
+
+def test_a_scene_changed_after_it_was_built_is_checked_by_simulation():
+    scene = _head_on(0.0)
+    scene.positions[1, 0] = np.nan
+    with pytest.raises(ValueError, match=r"Scene: positions\[1, 0\]=nan"):
+        wd.Simulation(scene)
+    scene = _head_on(0.0)
+    scene.radii = scene.radii[:1]  # one radius for two spheres
+    with pytest.raises(ValueError, match="Scene: positions must have shape"):
+        wd.Simulation(scene)
+
+
+def test_a_scene_too_large_for_memory_is_a_cli_error(capsys):
+    from warp_dem.cli import main
+
+    assert main(["demo", "--nx", "100000", "--layers", "100000", "--out", "/tmp/never.usdc", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "not enough memory" in err and "Traceback" not in err

@@ -297,6 +297,9 @@ def _run(argv, signals) -> int:
     except (ValueError, TypeError, OSError) as e:  # bad input: a clear message, no traceback
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
+    except MemoryError:  # e.g. --nx 100000: a scene far larger than this machine
+        print(f"{prog}: error: not enough memory for this run; ask for fewer particles", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

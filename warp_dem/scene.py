@@ -48,7 +48,37 @@ class Scene:
     planes: list = field(default_factory=list)
 
     def __post_init__(self):
+        self.check()
+
+    def check(self) -> None:
+        """Check every field, as ``add_spheres`` and ``add_plane`` do when they add: for a scene built
+        from its fields directly, or changed after it was built (Simulation calls this first)."""
         self.gravity = tuple(float(g) for g in ck.vec3("Scene: gravity", self.gravity))
+        r = ck.real_array("Scene: radii", self.radii)
+        n = len(r) if r.ndim == 1 else -1
+        if n < 0 or not (r > 0).all():
+            raise ValueError(f"Scene: radii must be (N,) radii > 0 m, got shape {r.shape}"
+                             + (f", radii[{int(np.argmin(r > 0))}]={r[np.argmin(r > 0)]}" if n >= 0 else ""))
+        for name in ("positions", "velocities", "angular_velocities"):
+            ck.real_array(f"Scene: {name}", getattr(self, name), (n, 3))
+        for k, m in enumerate(self.materials):
+            if not isinstance(m, Material):
+                raise TypeError(f"Scene: materials[{k}]={m!r} must be a warp_dem.Material")
+        mi = np.asarray(self.material_index)
+        in_range = n == 0 or (mi.size == n and 0 <= mi.min() and mi.max() < len(self.materials))
+        if mi.shape != (n,) or mi.dtype.kind not in "iu" or not in_range:
+            raise ValueError(f"Scene: material_index must be (N,) = ({n},) integers in [0, {len(self.materials)}), "
+                             f"indices into Scene.materials; got shape {mi.shape}, dtype {mi.dtype}")
+        for k, p in enumerate(self.planes):
+            if not isinstance(p, Plane):
+                raise TypeError(f"Scene: planes[{k}]={p!r} must be a warp_dem.Plane (use add_plane)")
+            ck.vec3(f"Scene: planes[{k}].point", p.point)
+            normal = ck.vec3(f"Scene: planes[{k}].normal", p.normal, nonzero=True)
+            if abs(np.linalg.norm(normal) - 1.0) > 1e-9:
+                raise ValueError(f"Scene: planes[{k}].normal={normal.tolist()} must be a unit vector (add_plane "
+                                 "normalises it)")
+            if p.material is not None and p.material not in self.materials:
+                raise ValueError(f"Scene: planes[{k}].material must be one of Scene.materials (add_plane adds it)")
 
     @property
     def num_spheres(self) -> int:

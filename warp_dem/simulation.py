@@ -41,6 +41,7 @@ def _options(scene, options, keywords) -> Options:
     elif not isinstance(options, Options):
         raise TypeError(f"Simulation: options={options!r} must be a warp_dem.Options (give dt= and the others "
                         "by keyword)")
+    scene.check()  # its fields may have been set or changed by hand
     if scene.num_spheres == 0:
         raise ValueError("Simulation: scene has no spheres; add some with Scene.add_spheres")
     return options
