@@ -54,6 +54,7 @@ NUMBERS = [
     (["bench", "--device", "gpu"], "--device", "gpu", "available"),
     (["tradeoff", "--jobs", "0"], "--jobs", "0", ">= 1"),
     (["tradeoff", "--jobs", "-2"], "--jobs", "-2", ">= 1"),
+    (["tradeoff", "--jobs", "1000"], "--jobs", "1000", "<= "),  # a process per run would swamp the machine
 ]
 
 

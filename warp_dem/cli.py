@@ -138,13 +138,13 @@ def _real(name, lo=None, lo_open=False):
     return parse
 
 
-def _integer(name, lo=None):
+def _integer(name, lo=None, hi=None):
     def parse(text):
         try:
             value = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"{name}={text!r} is not an integer") from None
-        return _checked(checks.integer, name, value, lo=lo)
+        return _checked(checks.integer, name, value, lo=lo, hi=hi)
     return parse
 
 
@@ -233,7 +233,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "summary.md and PNG charts (charts need matplotlib: pip install warp-dem[plot]).")
     t.add_argument("--quick", action="store_true", help="a handful of runs (under a minute)")
     t.add_argument("--out", type=_output_dir, default="tradeoff", help="output directory [tradeoff]")
-    t.add_argument("--jobs", type=_integer("jobs", lo=1), default=2, help="worker processes [2]")
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    t.add_argument("--jobs", type=_integer("jobs", lo=1, hi=max(2, cores)), default=2,
+                   help=f"worker processes, at most the cores this process may use ({max(2, cores)}) [2]")
     t.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     t.set_defaults(func=_tradeoff, saved=_files_saved("out"))
     return p
