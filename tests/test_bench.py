@@ -40,3 +40,12 @@ def test_bed_statistics_of_a_simple_cubic_lattice():
     volume = 4.0 / 3.0 * np.pi * radius**3
     assert abs(b["packing_fraction"] / (volume / s**3) - 1.0) < 1e-9
     assert b["coordination"] == 6.0 and b["coordination_sem"] == 0.0
+
+
+def test_bench_says_when_it_rounded_the_particle_count(capsys):
+    assert main(["bench", "--particles", "1001", "--steps", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "rounded up from the 1001 asked for" in out
+    assert main(["bench", "--particles", "1000", "--steps", "2", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["requested_particles"] == r["particles"] == 1000

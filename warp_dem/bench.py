@@ -99,7 +99,8 @@ def run_bench(particles: int, steps: int = POUR_STEPS, precision: str = "float32
         contacts.append(count_contacts(sim))
     mean_contacts = float(np.mean(contacts)) if contacts else 0.0
     out = {
-        "particles": n, "lattice": list(lattice), "steps": steps, "seconds": seconds,
+        "particles": n, "requested_particles": particles, "lattice": list(lattice), "steps": steps,
+        "seconds": seconds,
         "particle_steps_per_second": n * steps / seconds if seconds > 0 else float("nan"),
         "contacts_per_second": mean_contacts * steps / seconds if seconds > 0 else float("nan"),
         "mean_contacts_per_particle": 2.0 * mean_contacts / n,
@@ -118,8 +119,11 @@ def run_bench(particles: int, steps: int = POUR_STEPS, precision: str = "float32
 
 def format_bench(r: dict) -> str:
     lines = [
-        f"{r['scene']} benchmark{'' if r['specialized'] else ' (general kernels)'}: {r['particles']} particles (lattice {'x'.join(map(str, r['lattice']))}), {r['steps']} steps, "
-        f"{r['precision']} on {r['device']}",
+        f"{r['scene']} benchmark{'' if r['specialized'] else ' (general kernels)'}: {r['particles']} particles "
+        f"(lattice {'x'.join(map(str, r['lattice']))}"
+        + (f", rounded up from the {r['requested_particles']} asked for to fill it"
+           if r.get("requested_particles", r["particles"]) != r["particles"] else "")
+        + f"), {r['steps']} steps, {r['precision']} on {r['device']}",
         f"  wall seconds            {r['seconds']:.3f}",
         f"  particle-steps/s        {r['particle_steps_per_second']:.4g}",
         f"  contacts/s              {r['contacts_per_second']:.4g}",
