@@ -22,10 +22,14 @@ def _demo(args) -> int:
     from .scenes import drop_scene
     from .simulation import Simulation
 
+    started = time.perf_counter()
+    if not args.quiet:  # the first run compiles Warp's kernels for seconds: say so rather than sit silent
+        print("demo: building the simulation (compiling kernels on the first run only)...", file=sys.stderr,
+              flush=True)
     scene = drop_scene(nx=args.nx, layers=args.layers)
     sim = Simulation(scene, precision=args.precision)
     s = record(sim, args.out, args.duration, args.fps, progress=not args.quiet)
-    print("demo: " + summary_line(s))
+    print("demo: " + summary_line(s) + f"; {time.perf_counter() - started:.2f} s in all (set-up and writing included)")
     return 0
 
 

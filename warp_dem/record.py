@@ -131,5 +131,5 @@ def summary_line(s: dict) -> str:
         rate = (f" at {s['fps']:.6g} fps ({s['requested_fps']:g} requested: "
                 f"{round(1.0 / (s['fps'] * s['dt']))} whole steps of {s['dt']:.3g} s per frame)")
     return (f"{s['particles']} particles, {s['steps']} steps, {s['simulated_seconds']:.3f} s simulated, "
-            f"{s['wall_seconds']:.2f} s wall, {s['particle_steps_per_second']:.3g} particle-steps/s, "
+            f"{s['wall_seconds']:.2f} s stepping, {s['particle_steps_per_second']:.3g} particle-steps/s, "
             f"{s['frames']} frames{rate} -> {s['path']}")
