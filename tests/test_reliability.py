@@ -294,3 +294,16 @@ def test_a_scene_too_large_for_memory_is_a_cli_error(capsys):
     assert main(["demo", "--nx", "100000", "--layers", "100000", "--out", "/tmp/never.usdc", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "not enough memory" in err and "Traceback" not in err
+
+
+def test_no_cuda_warning_on_a_machine_without_cuda_unless_cuda_is_asked_for(tmp_path):
+    """Warp prints "Could not find or load the NVIDIA CUDA driver" on every CPU-only machine; a CPU run
+    of ours says nothing of CUDA (where a driver exists Warp prints nothing either, and this holds too)."""
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, "-m", "warp_dem.cli", "demo", "--out", str(tmp_path / "d.usdc"), "--nx",
+                          "2", "--layers", "2", "--duration", "0.02", "--quiet"], capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert "CUDA" not in run.stderr, run.stderr

@@ -103,6 +103,36 @@ def vec3(name: str, value, nonzero: bool = False) -> np.ndarray:
     return v
 
 
+def init_warp(cuda_wanted: bool) -> None:
+    """``wp.init()``; on a machine without a CUDA driver, and unless a CUDA device was asked for, without
+    the native "Could not find or load the NVIDIA CUDA driver" warning that Warp prints to the process's
+    stderr (file descriptor 2, so it is caught there and every other line of it passed on)."""
+    import os
+    import sys
+    import tempfile
+
+    import warp as wp
+    from warp._src import context
+
+    if context.runtime is not None or cuda_wanted:
+        wp.init()
+        return
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as caught:
+        os.dup2(caught.fileno(), 2)
+        try:
+            wp.init()
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        caught.seek(0)
+        lines = caught.read().decode(errors="replace").splitlines()
+    rest = [line for line in lines if "NVIDIA CUDA driver" not in line]
+    if rest:
+        sys.stderr.write("\n".join(rest) + "\n")
+
+
 def device(name: str, value):
     """A Warp device that exists on this machine ("cpu", "cuda:0", ...), as ``wp.Device``."""
     import warp as wp
@@ -110,7 +140,7 @@ def device(name: str, value):
     if not isinstance(value, (str, wp.Device)):
         raise TypeError(f"{name}={_show(value)} must be a device name such as 'cpu' or 'cuda:0', "
                         f"not {type(value).__name__}")
-    wp.init()
+    init_warp(cuda_wanted=str(value).startswith("cuda"))
     available = [str(d) for d in wp.get_devices()]
     try:
         return wp.get_device(value)
