@@ -132,24 +132,23 @@ def _checked(check, *args, **kwargs):
         raise argparse.ArgumentTypeError(str(e)) from None
 
 
-def _real(name, lo=None, lo_open=False):
+def _number(convert, what, check, name, **limits):
+    """An argparse ``type=``: ``convert`` the text (float or int, else "is not WHAT"), then ``check`` it."""
     def parse(text):
         try:
-            value = float(text)
+            value = convert(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}={text!r} is not a number") from None
-        return _checked(checks.real, name, value, lo=lo, lo_open=lo_open)
+            raise argparse.ArgumentTypeError(f"{name}={text!r} is not {what}") from None
+        return _checked(check, name, value, **limits)
     return parse
+
+
+def _real(name, lo=None, lo_open=False):
+    return _number(float, "a number", checks.real, name, lo=lo, lo_open=lo_open)
 
 
 def _integer(name, lo=None, hi=None):
-    def parse(text):
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}={text!r} is not an integer") from None
-        return _checked(checks.integer, name, value, lo=lo, hi=hi)
-    return parse
+    return _number(int, "an integer", checks.integer, name, lo=lo, hi=hi)
 
 
 def _usd_file(text):
