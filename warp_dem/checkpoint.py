@@ -61,10 +61,7 @@ def save(sim, path, internals: dict) -> None:
     for name in _STATE + (_PREDICTED if sim.integrator == "verlet_predicted" else ()):
         data[name] = by_id(getattr(st, name).numpy())
     # pairs: the listed slots of each owner, as (owner id, partner id, slot), with their springs
-    count = np.minimum(c.neighbor_count.numpy(), k)
-    listed = np.arange(k)[None, :] < count[:, None]
-    owner_slot = np.repeat(np.arange(n), k).reshape(n, k)[listed]
-    partner_slot = c.neighbor_partner.numpy().reshape(n, k)[listed]
+    listed, owner_slot, partner_slot = c.listed()
     data.update(pair_owner=slot_id[owner_slot], pair_partner=slot_id[partner_slot],
                 pair_slot=np.tile(np.arange(k), (n, 1))[listed], neighbor_count=by_id(c.neighbor_count.numpy()))
     for name in ("contact_history", "contact_rolling"):

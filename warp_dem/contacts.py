@@ -295,6 +295,14 @@ class Contacts:
                   outputs=[self.neighbor_count, self.neighbor_partner, self.contact_history, self.contact_rolling,
                            self.position_at_build, status])
 
+    def listed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Host copies of the listed pairs: (mask (N,K) of the used slots, owner (P,), partner (P,)) in
+        storage indices, slot order; for host-side work only (diagnostics, re-sorts, checkpoints)."""
+        n, k = self.model.num_particles, self.capacity
+        mask = np.arange(k)[None, :] < np.minimum(self.neighbor_count.numpy(), k)[:, None]
+        owner = np.repeat(np.arange(n), k).reshape(n, k)[mask]
+        return mask, owner, self.neighbor_partner.numpy().reshape(n, k)[mask]
+
     def reorder(self, perm: np.ndarray, status: wp.array) -> None:
         """Move the lists and springs to a new storage order (new slot s holds old slot ``perm[s]``), in
         place, on the host (outside the captured steps). A pair stays owned by its lower index: where the
@@ -303,10 +311,8 @@ class Contacts:
         n, k = self.model.num_particles, self.capacity
         inv = np.empty(n, dtype=np.int64)
         inv[perm] = np.arange(n)
-        count = np.minimum(self.neighbor_count.numpy(), k)
-        listed = np.arange(k)[None, :] < count[:, None]
-        a = inv[np.repeat(np.arange(n), k).reshape(n, k)[listed]]  # new index of each pair's old owner
-        b = inv[self.neighbor_partner.numpy().reshape(n, k)[listed]]
+        listed, old_owner, old_partner = self.listed()
+        a, b = inv[old_owner], inv[old_partner]  # the pair's spheres in the new order
         flip = a > b
         owner, partner = np.where(flip, b, a), np.where(flip, a, b)
         sign = np.where(flip, -1.0, 1.0)[:, None]
@@ -342,11 +348,7 @@ class Contacts:
     def touching_pairs(self, positions_np: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Host-side (i, j) index arrays of the listed pairs that overlap at ``positions_np`` (N,3),
         for diagnostics (energy budget, contact counts); never called in the step loop."""
-        k = self.capacity
-        count = np.minimum(self.neighbor_count.numpy(), k)
-        slot = np.arange(k)[None, :] < count[:, None]
-        i = np.repeat(np.arange(len(count)), k).reshape(-1, k)[slot]
-        j = self.neighbor_partner.numpy().reshape(-1, k)[slot]
+        _, i, j = self.listed()
         x, r = positions_np, self.model.radius_np
         touching = np.linalg.norm(x[i] - x[j], axis=1) < r[i] + r[j]
         return i[touching], j[touching]
