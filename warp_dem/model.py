@@ -50,6 +50,14 @@ class Features:
         return pair_vec_d if self.scalar == wp.float64 else pair_vec_f
 
 
+def sphere_mass_inertia(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(density [kg/m^3], mass [kg], moment of inertia [kg m^2]) of each solid sphere, I = 2/5 m R^2."""
+    rho = np.array([m.density for m in scene.materials])[scene.material_index]
+    with np.errstate(over="ignore", under="ignore"):  # check_precision names what does not fit
+        mass = 4.0 / 3.0 * np.pi * scene.radii**3 * rho
+        return rho, mass, 0.4 * mass * scene.radii**2
+
+
 def check_precision(scene: Scene, precision: str, damping: str = "restitution") -> None:
     """Every derived quantity the kernels use (masses, inertias and their inverses, moduli of each pair,
     the force scale E* R^2 of a deep contact, the state) must be finite and non-zero in ``precision``:
@@ -71,11 +79,9 @@ def check_precision(scene: Scene, precision: str, damping: str = "restitution") 
             k = np.argwhere(bad)[0]
             raise ValueError(f"{name}{list(k) if a.ndim > 1 else ''}={a[tuple(k)]:g} is not representable in "
                              f"{np_s.name} (largest {top:.3g}); use precision='float64' or smaller values")
-    rho = np.array([m.density for m in scene.materials])[scene.material_index]
     r = scene.radii
+    rho, mass, inertia = sphere_mass_inertia(scene)
     with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
-        mass = 4.0 / 3.0 * np.pi * r**3 * rho
-        inertia = 0.4 * mass * r**2
         derived = (mass, 1.0 / mass, inertia, 1.0 / inertia)
     for what, a in zip(("mass", "1/mass", "moment of inertia", "1/moment of inertia"), derived):
         bad = ~(ok(a) & (a != 0))
@@ -134,9 +140,7 @@ class Model:
         self.num_planes = npl
 
         r = scene.radii
-        rho = np.array([m.density for m in mats])[scene.material_index]
-        mass = 4.0 / 3.0 * np.pi * r**3 * rho
-        inertia = 0.4 * mass * r**2  # solid sphere, I = 2/5 m R^2
+        _, mass, inertia = sphere_mass_inertia(scene)
         self.radius_min, self.radius_max = float(r.min()), float(r.max())
         self.mass_np, self.radius_np = mass, r.copy()
         vec3, pv = self.features.vec3, self.features.pair_vec

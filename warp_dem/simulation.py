@@ -92,9 +92,9 @@ class Simulation:
         # index of internal particle k, and state.numpy() / error messages use the scene's numbering
         check_precision(scene, precision, o.damping)  # before the sort's kernel runs
         # (_restore: Simulation.load gives the storage order and grid of the run it resumes, for the same bits)
-        self.order = (spatial_order(scene.positions, 2.0 * r_max, self.device) if _restore is None  # any skin
-                      else np.asarray(_restore["order"], dtype=np.int64))
-        scene = self._scene = scene.reordered(self.order)
+        order = (spatial_order(scene.positions, 2.0 * r_max, self.device) if _restore is None  # any skin
+                 else np.asarray(_restore["order"], dtype=np.int64))
+        scene = self._scene = scene.reordered(order)
         self.model = Model(scene, precision, o.damping, self.device, o.rolling, o.specialize)
         np_s = np.float64 if precision == "float64" else np.float32
         auto_dt, self.rayleigh_time = automatic_dt(self.model, scene)
@@ -108,7 +108,7 @@ class Simulation:
             self.dt = _check_dt(self.dt, np_s, f"from accuracy={accuracy}")
         self.integrator = integrator
         predicted = integrator == "verlet_predicted"
-        self.state = State(self.model, scene, self.order, predicted)
+        self.state = State(self.model, scene, order, predicted)
         m, f = self.model, self.model.features
         ratio = m.radius_max / m.radius_min
         max_neighbors = o.max_neighbors
@@ -189,13 +189,16 @@ class Simulation:
     def _rebuild(self):
         self.contacts.rebuild(self.state.positions, self.state.velocities, self.status)
 
-    def _substep(self, integrate_args):
+    def _integrate_pass(self, integrate_args):
         wp.launch(self._integrate, dim=self.model.num_particles, inputs=integrate_args, device=self.device)
+
+    def _substep(self, integrate_args):
+        self._integrate_pass(integrate_args)
         wp.capture_if(self.status, on_true=self._rebuild)  # status[0] = REBUILD, set on the device
         self._launch_forces()
 
     def _close(self):
-        wp.launch(self._integrate, dim=self.model.num_particles, inputs=self._close_args, device=self.device)
+        self._integrate_pass(self._close_args)
 
     def _capture(self):
         """Capture open, middle, a block of middle steps, and close as graphs (no allocation inside)."""
@@ -213,48 +216,46 @@ class Simulation:
 
     def step(self, steps: int = 1) -> None:
         """Advance ``steps`` time steps; checks for blow-ups and overflow every ``check_every`` steps."""
-        left = ck.integer("step: steps", steps, 0)
-        while left > 0:
-            k = min(left, self.check_every)
-            self._advance(k)
-            left -= k
-            self.steps += k
-            self.time = self.steps * self.dt
-            self._check(block=k)
-            if self.resort_every and self.rebuilds - self._sorted_at >= self.resort_every:
-                self.resort()
+        self._blocks(ck.integer("step: steps", steps, 0), self._advance)
 
     def timed_steps(self, steps: int) -> dict:
         """Advance ``steps`` steps like ``step`` but eagerly (no graph), with the device synchronised
         around each stage, and return the time each took: {"integrate" | "rebuild" | "forces": {"calls",
         "seconds", "seconds_per_call"}}. For profiling: the synchronisation and the host read of the
         rebuild flag make it slower than ``step``."""
-        left = ck.integer("timed_steps: steps", steps, 1)
         times = {name: [0, 0.0] for name in ("integrate", "rebuild", "forces")}
 
-        def timed(name, fn):
+        def timed(name, fn, *args):
             wp.synchronize_device(self.device)
             t0 = time.perf_counter()
-            fn()
+            fn(*args)
             wp.synchronize_device(self.device)
             times[name][0] += 1
             times[name][1] += time.perf_counter() - t0
 
-        n = self.model.num_particles
-        while left > 0:
-            k = min(left, self.check_every)
+        def advance(k):  # the stages of _advance's eager path, one by one
             for s in range(k):
-                args = self._open_args if s == 0 else self._mid_args
-                timed("integrate", lambda: wp.launch(self._integrate, dim=n, inputs=args, device=self.device))
+                timed("integrate", self._integrate_pass, self._open_args if s == 0 else self._mid_args)
                 if self.status.numpy()[dg.REBUILD]:
                     timed("rebuild", self._rebuild)
                 timed("forces", self._launch_forces)
-            timed("integrate", self._close)
-            left -= k
+            timed("integrate", self._integrate_pass, self._close_args)
+
+        self._blocks(ck.integer("timed_steps: steps", steps, 1), advance)
+        return {name: {"calls": c, "seconds": t, "seconds_per_call": t / max(c, 1)} for name, (c, t) in times.items()}
+
+    def _blocks(self, steps: int, advance) -> None:
+        """Advance in blocks of at most ``check_every`` steps with ``advance(k)``, checking after each
+        (and re-sorting when ``resort_every`` says so)."""
+        while steps > 0:
+            k = min(steps, self.check_every)
+            advance(k)
+            steps -= k
             self.steps += k
             self.time = self.steps * self.dt
             self._check(block=k)
-        return {name: {"calls": c, "seconds": t, "seconds_per_call": t / max(c, 1)} for name, (c, t) in times.items()}
+            if self.resort_every and self.rebuilds - self._sorted_at >= self.resort_every:
+                self.resort()
 
     def _advance(self, k: int) -> None:
         g = self._graphs
@@ -425,7 +426,6 @@ class Simulation:
         self.model.reorder(perm)
         self.state.reorder(perm)
         self.contacts.reorder(perm, self.status)
-        self.order = self.state.order
         self._scene = self._scene.reordered(perm)
         self._sorted_at = self.rebuilds
 
@@ -451,6 +451,11 @@ class Simulation:
         return sim
 
     # --- reporting -----------------------------------------------------------------------------
+    @property
+    def order(self) -> np.ndarray:
+        """(N,) the id in each storage slot (host copy of ``state.particle_id``)."""
+        return self.state.order
+
     @property
     def rebuilds(self) -> int:
         """Neighbour-list builds so far (the initial build included)."""
