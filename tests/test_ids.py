@@ -105,7 +105,9 @@ def test_resorting_every_rebuild_changes_results_by_round_off_only():
     assert not np.array_equal(sorted_.state.particle_id.numpy(), plain.state.particle_id.numpy())  # it re-sorted
     assert sorted_.rebuilds == plain.rebuilds
     size = np.abs(plain.get("positions")).max()
-    for name, atol in (("positions", 1e-11 * size), ("velocities", 1e-9), ("angular_velocities", 1e-6)):
+    # measured: 4.5e-15 m, 1.9e-12 m/s, 8.7e-10 rad/s (spins up to 217 rad/s); round-off grows ~10x per 400
+    # steps here, so these bounds leave a factor 6-35, no more
+    for name, atol in (("positions", 1e-12 * size), ("velocities", 5e-11), ("angular_velocities", 3e-8)):
         np.testing.assert_allclose(sorted_.get(name), plain.get(name), rtol=0, atol=atol, err_msg=name)
     pairs = [s.touching_pairs() for s in (plain, sorted_)]  # by id, whatever the storage order
     np.testing.assert_array_equal(pairs[0], pairs[1])

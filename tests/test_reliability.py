@@ -60,7 +60,9 @@ def test_the_same_collision_at_the_automatic_dt_runs_and_rebounds():
     sim = wd.Simulation(_head_on(100.0), precision="float64", check_every=100)
     sim.step(int(round(1e-3 / sim.dt)))
     v = sim.state.numpy("velocities")[:, 0]
-    assert v[0] == pytest.approx(-90.0, rel=2e-2) and v[1] == pytest.approx(90.0, rel=2e-2)
+    # the default integrator's restitution error at the automatic dt (t_c/20 or finer) is below 0.29/20 even
+    # at e = 0.2 (README, accuracy table); at e = 0.9 it measured 4.9e-4
+    assert v[0] == pytest.approx(-90.0, rel=5e-3) and v[1] == pytest.approx(90.0, rel=5e-3)
 
 
 def test_fifty_times_the_automatic_dt_on_a_pile_stops():
