@@ -112,9 +112,14 @@ def init_warp(cuda_wanted: bool) -> None:
     import tempfile
 
     import warp as wp
-    from warp._src import context
 
-    if context.runtime is not None or cuda_wanted:
+    try:  # Warp's private handle on whether it is initialised (checked on 1.20); if it moves, init plainly
+        from warp._src import context
+
+        initialised = context.runtime is not None
+    except (ImportError, AttributeError):
+        initialised = True
+    if initialised or cuda_wanted:
         wp.init()
         return
     sys.stderr.flush()
