@@ -30,7 +30,7 @@ def main(argv=None):
     a = p.parse_args(argv)
     sim, summary = run(a.out, a.nx, a.layers, a.duration)
     print(summary_line(summary))
-    z = sim.state.numpy("positions")[:, 2]
+    z = sim.get("positions")[:, 2]
     print(f"kinetic energy {sim.kinetic_energy():.3e} J, pile top {z.max():.4f} m, lowest centre {z.min():.4f} m")
     return sim, summary
 

@@ -26,8 +26,8 @@ def run(restitution=0.8, height=0.1, bounces=4, radius=0.01, precision="float64"
     apexes, last_vz, chunk = [], 0.0, 20
     while len(apexes) < bounces:
         sim.step(chunk)
-        vz = float(sim.state.numpy("velocities")[0, 2])
-        z = float(sim.state.numpy("positions")[0, 2])
+        vz = float(sim.get("velocities")[0, 2])
+        z = float(sim.get("positions")[0, 2])
         if last_vz > 0.0 >= vz:  # passed an apex: refine with the parabola through this chunk
             apexes.append(z - radius + 0.5 * vz * vz / 9.81)
         last_vz = vz

@@ -471,11 +471,11 @@ STEP_CASES = [("True", True), ("False", False), ("2.5", 2.5), ("-1", -1), ("str"
 
 @pytest.mark.parametrize("steps", [c[1] for c in STEP_CASES], ids=[c[0] for c in STEP_CASES])
 def test_step_rejects(sim, monkeypatch, steps):
-    x0 = sim.state.numpy("positions")
+    x0 = sim.get("positions")
     _forbid_kernels(monkeypatch)
     _assert_rejected(lambda: sim.step(steps), "steps")
     assert sim.steps == 0 and sim.time == 0.0
-    np.testing.assert_array_equal(sim.state.numpy("positions"), x0)
+    np.testing.assert_array_equal(sim.get("positions"), x0)
 
 
 # --- 9. record and read_usd ---------------------------------------------------------------------------------------------

@@ -1,6 +1,7 @@
 """Checkpoint and restart (issue 10, section 5, for a fixed set of particles): a run of 2S steps and a
 run of S steps + save + load in a new process + S steps give the same bits; bad checkpoints are named."""
 
+import json
 import os
 import subprocess
 import sys
@@ -103,7 +104,9 @@ def _bad_checkpoints(tmp_path):
     np.savez(tmp_path / "other.npz", x=np.arange(3))
     with np.load(good) as z:
         files = dict(z)
-    files["meta"] = np.array(str(files["meta"]).replace('"version": 1', '"version": 99'))
+    meta = json.loads(str(files["meta"]))
+    meta["version"] = 99
+    files["meta"] = np.array(json.dumps(meta))
     np.savez(tmp_path / "future.npz", **files)
     files.pop("meta")
     with np.load(good) as z:

@@ -129,7 +129,7 @@ def test_hashgrid_half_list_equals_brute_force(precision, n, ratio, centre, skin
     f = sim.state.forces.numpy().astype(np.float64)
     scale = fn.max()
     assert np.abs(f - f_expected).max() < (2e-3 if precision == "float32" else 1e-10) * scale
-    assert np.abs(sim.state.numpy("torques")).max() == 0.0  # at rest: no tangential force
+    assert np.abs(sim.get("torques")).max() == 0.0  # at rest: no tangential force
 
 
 def test_float64_hertz_force_is_exact_to_round_off():
@@ -138,10 +138,10 @@ def test_float64_hertz_force_is_exact_to_round_off():
     scene = wd.Scene(gravity=(0.0, 0.0, 0.0))
     scene.add_spheres([[0.0, 0.0, 0.0], [1.9e-3, 0.0, 0.0]], 1.0e-3, SOFT)
     sim = wd.Simulation(scene, precision="float64")
-    x = sim.state.numpy("positions")
+    x = sim.get("positions")
     overlap = 2.0e-3 - (x[1, 0] - x[0, 0])
     expected = 4.0 / 3.0 * pair_constants(SOFT, SOFT).youngs * np.sqrt(0.5e-3) * overlap**1.5
-    got = sim.state.numpy("forces")[1, 0]
+    got = sim.get("forces")[1, 0]
     assert abs(got / expected - 1.0) < 1e-13, f"F = {got!r} N, expected {expected!r} N, rel {got / expected - 1:.3g}"
 
 
@@ -281,7 +281,7 @@ def test_history_slot_is_zero_after_separation(sheared_runs):
     sim = r["large"]
     c = sim.contacts
     assert c.neighbor_count.numpy()[0] == 1 and c.neighbor_partner.numpy()[0] == 1
-    x = sim.state.numpy("positions")
+    x = sim.get("positions")
     assert np.linalg.norm(x[1] - x[0]) > 2 * R3
     assert np.all(c.contact_history.numpy()[0] == 0.0)
     if sim.model.features.rolling_history:
@@ -316,12 +316,12 @@ def test_skin_list_matches_every_step_rebuild():
         c = sim.contacts
         for _ in range(20):
             sim.step(100)
-            traj.append(sim.state.numpy("positions").copy())
+            traj.append(sim.get("positions").copy())
             count, partner = c.neighbor_count.numpy(), c.neighbor_partner.numpy()
             sprung = np.linalg.norm(c.contact_history.numpy(), axis=1) > 0
             touched.update((i, int(partner[i * c.capacity + k])) for i in range(len(count))
                            for k in range(count[i]) if sprung[i * c.capacity + k])
-        runs[skin] = (np.array(traj), sim.rebuilds, len(touched), sim.state.numpy("velocities"))
+        runs[skin] = (np.array(traj), sim.rebuilds, len(touched), sim.get("velocities"))
     (xa, rb_a, touch_a, va), (xb, rb_b, _, vb) = runs[None], runs[0.0]
     assert rb_b == 2001  # skin 0: a rebuild at every step (plus the initial one)
     assert 2 < rb_a < 400  # the default skin: far fewer
@@ -334,7 +334,7 @@ def test_skin_list_matches_every_step_rebuild():
 # --- 5. particles stored in cell order, reported in scene order --------------------------------------
 def test_particles_are_stored_in_cell_order_and_reported_in_scene_order():
     """The simulation stores particles in the hash grid's cell order (sim.order[k] is the scene index
-    of internal particle k); state.numpy() and the results must not depend on the scene's order."""
+    of internal particle k); sim.get() and the results must not depend on the scene's order."""
     scene = _pour_scene()
     scene.positions = scene.positions + (0.0137, -0.0291, 0.0)  # negative cells: the hash wraps
     perm = np.random.default_rng(7).permutation(scene.num_spheres)
@@ -344,7 +344,7 @@ def test_particles_are_stored_in_cell_order_and_reported_in_scene_order():
         order = sim.order
         assert sorted(order.tolist()) == list(range(s.num_spheres))
         assert np.array_equal(sim.state.positions.numpy(), s.positions[order])  # internal = cell order
-        assert np.array_equal(sim.state.numpy("positions"), s.positions)  # reported in scene order
+        assert np.array_equal(sim.get("positions"), s.positions)  # reported in scene order
         width = 2.0 * s.radii.max()
         dims = np.array(grid_dims(s.positions, width))
         cell = np.floor(sim.state.positions.numpy() / width).astype(int) % dims  # the grid's periodic hash
@@ -353,8 +353,8 @@ def test_particles_are_stored_in_cell_order_and_reported_in_scene_order():
     assert not np.array_equal(sims[1].order, np.arange(scene.num_spheres))
     for sim in sims:
         sim.step(500)
-    xa, xb = sims[0].state.numpy("positions"), sims[1].state.numpy("positions")[np.argsort(perm)]
-    va, vb = sims[0].state.numpy("velocities"), sims[1].state.numpy("velocities")[np.argsort(perm)]
+    xa, xb = sims[0].get("positions"), sims[1].get("positions")[np.argsort(perm)]
+    va, vb = sims[0].get("velocities"), sims[1].get("velocities")[np.argsort(perm)]
     assert np.abs(xa - xb).max() < 1e-9 * np.ptp(xa, axis=0).max()  # only the sum order differs
     assert np.abs(va - vb).max() < 1e-9 * np.abs(va).max()
     assert np.abs(va).max() > 0.1  # it moved

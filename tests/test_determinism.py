@@ -33,8 +33,8 @@ def _scene():
 def digest(precision: str, use_graph: bool) -> str:
     sim = wd.Simulation(_scene(), precision=precision, use_graph=use_graph)
     sim.step(STEPS)
-    assert sim.rebuilds > 1 and np.abs(sim.state.numpy("angular_velocities")).max() > 1.0  # contacts and spin
-    data = b"".join(sim.state.numpy(n).tobytes() for n in ("positions", "velocities", "angular_velocities"))
+    assert sim.rebuilds > 1 and np.abs(sim.get("angular_velocities")).max() > 1.0  # contacts and spin
+    data = b"".join(sim.get(n).tobytes() for n in ("positions", "velocities", "angular_velocities"))
     return hashlib.sha256(data).hexdigest()
 
 

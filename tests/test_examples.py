@@ -35,9 +35,9 @@ def test_drop_pile_writes_usd_matching_the_state(tmp_path):
     data = read_usd(out)
     assert data["frames"] == summary["frames"] == 11
     assert data["positions"].shape == (11, 18, 3)
-    np.testing.assert_allclose(data["positions"][-1], sim.state.numpy("positions"), rtol=0, atol=1e-7)
-    np.testing.assert_allclose(data["velocities"][-1], sim.state.numpy("velocities"), rtol=1e-6, atol=1e-7)
-    q_sim = sim.state.numpy("orientations")
+    np.testing.assert_allclose(data["positions"][-1], sim.get("positions"), rtol=0, atol=1e-7)
+    np.testing.assert_allclose(data["velocities"][-1], sim.get("velocities"), rtol=1e-6, atol=1e-7)
+    q_sim = sim.get("orientations")
     q_usd = data["orientations"][-1]
     sign = np.sign(np.sum(q_sim * q_usd, axis=1))[:, None]  # q and -q are the same rotation
     assert np.max(np.abs(q_usd * sign - q_sim)) < 2e-3
@@ -48,14 +48,14 @@ def test_drop_pile_writes_usd_matching_the_state(tmp_path):
     assert pv.GetInterpolation() == UsdGeom.Tokens.vertex
     np.testing.assert_allclose(np.asarray(pv.Get()), sim.get("radii"), rtol=1e-6)
     # the spheres fell and came to rest on the floor, inside the box
-    z = sim.state.numpy("positions")[:, 2]
+    z = sim.get("positions")[:, 2]
     assert np.all(z > 0.5 * sim.scene.radii) and z.max() < 0.06
     # instance transforms from USD itself
     stage = Usd.Stage.Open(str(out))
     pi = UsdGeom.PointInstancer(stage.GetPrimAtPath("/World/Particles"))
     xf = pi.ComputeInstanceTransformsAtTime(Usd.TimeCode(10), Usd.TimeCode(10))
     t = np.array([[m[3][0], m[3][1], m[3][2]] for m in xf])
-    np.testing.assert_allclose(t, sim.state.numpy("positions"), atol=1e-7)
+    np.testing.assert_allclose(t, sim.get("positions"), atol=1e-7)
 
 
 def test_cli_demo_runs_and_prints_summary(tmp_path, capsys):

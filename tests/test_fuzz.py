@@ -188,9 +188,9 @@ def _build_scene(cfg):
 
 def _energy(sim, mass, inertia, gravity):
     """Kinetic (translation + spin) plus gravitational energy [J] (potential zero at the origin), float64."""
-    x = sim.state.numpy("positions").astype(np.float64)
-    v = sim.state.numpy("velocities").astype(np.float64)
-    w = sim.state.numpy("angular_velocities").astype(np.float64)
+    x = sim.get("positions").astype(np.float64)
+    v = sim.get("velocities").astype(np.float64)
+    w = sim.get("angular_velocities").astype(np.float64)
     return float(0.5 * np.sum(mass * np.sum(v * v, 1)) + 0.5 * np.sum(inertia * np.sum(w * w, 1))
                  - np.sum(mass * (x @ gravity)))
 
@@ -236,17 +236,17 @@ def test_valid_scenes_run_or_stop_with_simulation_error(cfg):
             opts["dt"] = cfg["dt_factor"] * auto
         sim = wd.Simulation(scene, **opts)
         note(f"dt={sim.dt:.3g} s")
-        x0 = sim.state.numpy("positions").astype(np.float64)
+        x0 = sim.get("positions").astype(np.float64)
         e0 = _energy(sim, mass, inertia, gravity)
-        scale = _energy_scale(x0, float(r_cfg.max()), mass, inertia, sim.state.numpy("velocities").astype(np.float64),
-                              sim.state.numpy("angular_velocities").astype(np.float64), gravity, planes,
+        scale = _energy_scale(x0, float(r_cfg.max()), mass, inertia, sim.get("velocities").astype(np.float64),
+                              sim.get("angular_velocities").astype(np.float64), gravity, planes,
                               opts["precision"])
         sim.step(cfg["steps"])
     except wd.SimulationError as e:  # a diagnosed stop is an allowed outcome
         note(f"SimulationError: {e}")
         event("stopped with SimulationError")
         return
-    x, v, w = (sim.state.numpy(k).astype(np.float64) for k in ("positions", "velocities", "angular_velocities"))
+    x, v, w = (sim.get(k).astype(np.float64) for k in ("positions", "velocities", "angular_velocities"))
     assert np.isfinite(x).all() and np.isfinite(v).all() and np.isfinite(w).all(), "silent non-finite state"
     dx = np.linalg.norm(x[:, None] - x[None], axis=-1) + np.eye(len(r_cfg))
     touching = (dx < r_cfg[:, None] + r_cfg[None]).any() or any(((x - p) @ nv < r_cfg).any() for p, nv in planes)
@@ -467,7 +467,7 @@ def _build_corrupted(cfg, param, where, bad):
                 opts.pop("integrator")
     built["sim"] = sim = wd.Simulation(target, **opts)
     if where == "step":
-        built["x0"] = sim.state.numpy("positions")
+        built["x0"] = sim.get("positions")
         try:
             sim.step(bad)
         finally:

@@ -45,7 +45,7 @@ def test_timeline_is_the_simulated_time(tmp_path, ratio, steps_per_frame):
     ref = _sim()
     for k in range(d["frames"]):
         assert ref.time == pytest.approx(k / d["fps"], rel=1e-12, abs=1e-15)
-        np.testing.assert_allclose(d["positions"][k], ref.state.numpy("positions"), rtol=0, atol=1e-7)
+        np.testing.assert_allclose(d["positions"][k], ref.get("positions"), rtol=0, atol=1e-7)
         ref.step(steps_per_frame)
 
 
@@ -111,7 +111,7 @@ def test_interrupt_saves_every_frame_written(tmp_path):
     assert s["simulated_seconds"] == pytest.approx(13 * 4 * DT) == s["time"] == sim.time
     d = read_usd(path)  # 14 frames although the periodic save (every 10) had only 10 on disk
     assert d["frames"] == 14
-    np.testing.assert_allclose(d["positions"][-1], sim.state.numpy("positions"), atol=1e-7)
+    np.testing.assert_allclose(d["positions"][-1], sim.get("positions"), atol=1e-7)
     assert os.listdir(tmp_path) == ["run.usda"]
     assert "14 frames" in str(info.value)
 

@@ -59,7 +59,7 @@ def test_the_same_collision_at_the_automatic_dt_runs_and_rebounds():
     allows for the initial speeds) rebounds with e = 0.9."""
     sim = wd.Simulation(_head_on(100.0), precision="float64", check_every=100)
     sim.step(int(round(1e-3 / sim.dt)))
-    v = sim.state.numpy("velocities")[:, 0]
+    v = sim.get("velocities")[:, 0]
     # the default integrator's restitution error at the automatic dt (t_c/20 or finer) is below 0.29/20 even
     # at e = 0.2 (README, accuracy table); at e = 0.9 it measured 4.9e-4
     assert v[0] == pytest.approx(-90.0, rel=5e-3) and v[1] == pytest.approx(90.0, rel=5e-3)
@@ -223,7 +223,7 @@ def test_energy_detector_is_quiet_on_a_float32_packing_at_rest(offset):
     for factor in (1.0, 0.1):
         sim = wd.Simulation(scene, precision="float32", dt=auto * factor, check_every=100)
         sim.step(3000)
-        assert np.isfinite(sim.state.numpy("positions")).all()
+        assert np.isfinite(sim.get("positions")).all()
 
 
 def test_energy_detector_still_fires_on_a_float32_packing_blowing_up():
@@ -243,7 +243,7 @@ def test_simulation_error_leaves_an_inspectable_state():
     with pytest.raises(wd.SimulationError) as err:
         sim.step(100)
     assert sim.steps == 10 and err.value.step <= sim.steps  # state at the end of the checked block
-    assert sim.state.numpy("positions").shape == (2, 3)
+    assert sim.get("positions").shape == (2, 3)
 
 
 def test_options_come_as_keywords_or_as_one_record_checked_alike():

@@ -57,14 +57,14 @@ def test_cluster_conserves_momentum_and_angular_momentum():
     p0, p_scale, l0, l_scale = momenta()
     touching = _touching_pairs(sim)
     collisions, spin_change = len(touching), 0.0
-    w0 = sim.state.numpy("angular_velocities")
+    w0 = sim.get("angular_velocities")
     for _ in range(30):
         sim.step(100)
         now = _touching_pairs(sim)
         collisions += len(now - touching)  # contacts that began in these steps (a lower bound)
         touching = now
     p1, _, l1, _ = momenta()
-    spin_change = np.abs(sim.state.numpy("angular_velocities") - w0).max()
+    spin_change = np.abs(sim.get("angular_velocities") - w0).max()
     assert collisions > 200  # many collisions (counted every 100 steps: a lower bound)
     assert spin_change > 1.0  # friction really exchanged spin [rad/s]
     assert np.abs(p1 - p0).max() < 1e-12 * p_scale
@@ -86,7 +86,7 @@ def test_sliding_sphere_rolls_at_five_sevenths_of_its_speed():
 
     def state_at(t):
         sim.step(int(round(t / sim.dt)) - sim.steps)
-        return sim.state.numpy("velocities")[0], sim.state.numpy("angular_velocities")[0]
+        return sim.get("velocities")[0], sim.get("angular_velocities")[0]
 
     v, w = state_at(0.5 * t_roll)  # sliding: v = v0 - mu g t, R w_y = 5/2 mu g t
     assert v[0] == pytest.approx(v0 - mu * g * sim.time, rel=1e-4)
@@ -222,7 +222,7 @@ def test_moderately_too_large_dt_is_not_silent(rayleigh_time, factor):
     with pytest.raises(wd.SimulationError, match="energy runaway.*lower dt"):
         sim = wd.Simulation(_head_on(1e-3), precision="float64", dt=dt)
         sim.step(int(3e-3 / dt))
-        assert np.abs(sim.state.numpy("velocities")).max() < 10.0, "the collision created energy"
+        assert np.abs(sim.get("velocities")).max() < 10.0, "the collision created energy"
 
 
 @pytest.mark.parametrize("e, accuracy", [(0.3, 1e-2), (0.3, 1e-3), (0.8, 1e-3), (1.0, 1e-4)])
@@ -239,7 +239,7 @@ def test_accuracy_picks_a_dt_that_meets_it(e, accuracy):
         sim = wd.Simulation(scene, precision="float64", accuracy=accuracy)
         assert "accuracy" in sim.choice and ("verlet_predicted" in sim.choice) == (e < 1)
         sim.step(int(2e-5 / sim.dt) + 20)
-        errors.append(abs(sim.state.numpy("velocities")[0, 2] / speed - e))
+        errors.append(abs(sim.get("velocities")[0, 2] / speed - e))
         dts.append(sim.dt)
     assert max(errors) < accuracy, (errors, sim.choice)
     assert max(errors) > accuracy / 30, "dt is far smaller than the target needs (too costly)"

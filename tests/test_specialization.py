@@ -27,8 +27,8 @@ def test_specialised_equals_general(name, material, walls):
     for specialize in (True, False):
         sim = wd.Simulation(_scene(material, walls), dt=2e-5, precision="float64", specialize=specialize)
         sim.step(1500)
-        runs.append((sim.model.features, sim.state.numpy("positions"), sim.state.numpy("velocities"),
-                     sim.state.numpy("angular_velocities")))
+        runs.append((sim.model.features, sim.get("positions"), sim.get("velocities"),
+                     sim.get("angular_velocities")))
     (f_spec, *a), (f_gen, *b) = runs
     assert f_spec != f_gen  # really two different kernels
     assert f_gen.friction and f_gen.walls and f_gen.rolling and not f_gen.single_material

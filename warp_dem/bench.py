@@ -85,7 +85,7 @@ def run_bench(particles: int, steps: int = POUR_STEPS, precision: str = "float32
     warm = Simulation(benchmark_scene(name, 2, 2, 2), dt=POUR_DT, precision=precision, device=device, **sim_options)
     warm.step(2)  # compiles every kernel of this feature set (cached for the timed run)
     sim = Simulation(scene, dt=POUR_DT, precision=precision, device=device, **sim_options)
-    n = sim.model.num_particles
+    n = sim.num_active
     chunks = [steps // 10 + (1 if k < steps % 10 else 0) for k in range(10)]
     seconds, contacts = 0.0, []
     for k in chunks:

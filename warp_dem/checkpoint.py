@@ -19,12 +19,13 @@ import numpy as np
 
 from . import diagnostics as dg
 from .files import atomic_path
+from .inlets import Inlet
 from .materials import Material
 from .options import Options
 from .scene import Scene
 
 FORMAT = "warp_dem checkpoint"
-VERSION = 1
+VERSION = 2  # 2: capacity, inlets, outlets, domain and the removed particles
 _MATERIAL_FIELDS = ("density", "youngs_modulus", "poisson_ratio", "restitution", "friction", "static_friction",
                     "rolling_friction")
 #: per-particle state arrays, saved by id; the predicted velocities exist only with "verlet_predicted"
@@ -39,18 +40,22 @@ def save(sim, path, internals: dict) -> None:
     if target.suffix != ".npz":
         raise ValueError(f"save: path={os.fspath(path)!r} must end in .npz")
     sc, st, c, m = sim.scene, sim.state, sim.contacts, sim.model
-    slot_id = sim.order  # (N,) id in each storage slot
-    n, k = m.num_particles, c.capacity
+    n, k, a = m.capacity, c.capacity, sim.num_active
+    slot_id = sim.order  # (N,) id in each storage slot, -1 past the active ones
+    rows = np.argsort(slot_id[:a], kind="stable")  # the active slots in increasing id order
 
-    def by_id(a):  # storage order -> id order
-        out = np.empty_like(a)
-        out[slot_id] = a
-        return out
+    def by_id(x):  # the active slots' rows, in id order
+        return x[:a][rows] if len(x) == n else x.reshape(n, -1)[:a][rows]
 
+    boxes = dict(inlets=[inlet.to_dict() for inlet in sc.inlets], outlets=[[list(b) for b in o] for o in sc.outlets],
+                 domain=None if sc.domain is None else [list(b) for b in sc.domain])
     meta = dict(format=FORMAT, version=VERSION, options=dataclasses.asdict(sim.options), dt=sim.dt, steps=sim.steps,
-                choice=sim.choice, grid_dims=list(c.dims), gravity=list(sc.gravity), internals=internals)
-    data = {"meta": np.array(json.dumps(meta)), "slot_id": slot_id.astype(np.int64),
-            "radii": sc.radii, "material": sc.material_index,
+                choice=sim.choice, grid_dims=list(c.dims), gravity=list(sc.gravity), internals=internals,
+                radius_range=[m.radius_min, m.radius_max],
+                population=sim.population.save(), boxes=boxes)
+    meta["boxes"] = json.loads(json.dumps(boxes, default=lambda v: np.asarray(v).tolist()))
+    data = {"meta": np.array(json.dumps(meta)), "slot_id": slot_id.astype(np.int64), "ids": slot_id[:a][rows],
+            "radii": m.radius_np[:a][rows], "material": m.material_np[:a][rows].astype(np.int64),
             "materials": np.array([[np.nan if getattr(mat, f) is None else getattr(mat, f) for f in _MATERIAL_FIELDS]
                                    for mat in sc.materials], dtype=np.float64).reshape(-1, len(_MATERIAL_FIELDS)),
             "plane_point": np.array([p.point for p in sc.planes]).reshape(-1, 3),
@@ -65,13 +70,13 @@ def save(sim, path, internals: dict) -> None:
     data.update(pair_owner=slot_id[owner_slot], pair_partner=slot_id[partner_slot],
                 pair_slot=np.tile(np.arange(k), (n, 1))[listed], neighbor_count=by_id(c.neighbor_count.numpy()))
     for name in ("contact_history", "contact_rolling"):
-        a = getattr(c, name).numpy()
-        if len(a) == n * k:
-            data[name] = a.reshape(n, k, 3)[listed]
+        x = getattr(c, name).numpy()
+        if len(x) == n * k:
+            data[name] = x.reshape(n, k, 3)[listed]
     for name in ("wall_history", "wall_rolling"):
-        a = getattr(c, name).numpy()
-        if m.num_planes and len(a) == n * m.num_planes:
-            data[name] = by_id(a.reshape(n, m.num_planes, 3))
+        x = getattr(c, name).numpy()
+        if m.num_planes and len(x) == n * m.num_planes:
+            data[name] = by_id(x).reshape(a, m.num_planes, 3)
     if len(c.wall_touching) == n:
         data["wall_touching"] = by_id(c.wall_touching.numpy())
     with atomic_path(target) as tmp:
@@ -109,8 +114,8 @@ def load(path, device=None):
     from .simulation import Simulation
 
     meta, z = _open(path)
-    missing = [key for key in ("options", "dt", "steps", "choice", "grid_dims", "gravity", "internals")
-               if key not in meta]
+    missing = [key for key in ("options", "dt", "steps", "choice", "grid_dims", "gravity", "internals", "population",
+                               "boxes", "radius_range") if key not in meta]
     if missing:
         raise ValueError(f"load: path={os.fspath(path)!r} lacks {', '.join(missing)} in its metadata: not a complete "
                          "checkpoint")
@@ -118,7 +123,7 @@ def load(path, device=None):
         mats = [Material(**{f: (None if f == "static_friction" and np.isnan(v) else float(v))
                             for f, v in zip(_MATERIAL_FIELDS, row)}) for row in z["materials"]]
         slot_id = z["slot_id"].astype(np.int64)
-        n = len(slot_id)
+        ids = z["ids"].astype(np.int64)
         scene = Scene(gravity=tuple(meta["gravity"]), materials=list(mats))  # the same material indices
         mi = z["material"]
         starts = np.flatnonzero(np.r_[True, mi[1:] != mi[:-1]])  # runs of one material, in id order
@@ -127,46 +132,58 @@ def load(path, device=None):
                               angular_velocities=z["angular_velocities"][a:b])
         for point, normal, mk in zip(z["plane_point"], z["plane_normal"], z["plane_material"]):
             scene.add_plane(point, normal, None if mk < 0 else mats[mk])
+        boxes = meta["boxes"]
+        scene.inlets = [Inlet.from_dict(d) for d in boxes["inlets"]]
+        scene.outlets = [tuple(np.asarray(b, dtype=np.float64) for b in o) for o in boxes["outlets"]]
+        scene.domain = None if boxes["domain"] is None else tuple(np.asarray(b, dtype=np.float64)
+                                                                  for b in boxes["domain"])
         opt = dict(meta["options"])
         if device is not None:
             opt["device"] = device
-        sim = Simulation(scene, Options(**opt), _restore={"order": slot_id, "dims": meta["grid_dims"]})
+        a = len(ids)
+        # slot s < a holds id slot_id[s], the scene's sphere searchsorted(ids, slot_id[s])
+        order = np.searchsorted(ids, slot_id[:a])
+        sim = Simulation(scene, Options(**opt), _restore={"order": order, "ids": ids, "dims": meta["grid_dims"],
+                                                            "radius_range": meta["radius_range"]})
     except KeyError as e:
         raise ValueError(f"load: path={os.fspath(path)!r} lacks {e}: not a complete checkpoint") from None
-    _restore_arrays(sim, meta, z, slot_id, n)
+    _restore_arrays(sim, meta, z, order)
+    sim.population.restore(meta["population"])
     return sim, meta["internals"]
 
 
-def _restore_arrays(sim, meta, z, slot_id, n):
+def _restore_arrays(sim, meta, z, order):
+    """Put the saved arrays (active rows in id order) back into their storage slots ``order`` maps."""
     st, c, m = sim.state, sim.contacts, sim.model
-    slot_of = np.empty(n, dtype=np.int64)
-    slot_of[slot_id] = np.arange(n)
+    n, k, a = m.capacity, c.capacity, len(order)
+    slot_id = st.order
 
-    def stored(a):  # id order -> storage order
-        return np.ascontiguousarray(a[slot_id])
+    def put(array, rows, width=1):  # the first a slots (each ``width`` entries) from rows in id order
+        full = array.numpy().copy().reshape(n, -1)
+        full[:a] = np.asarray(rows).reshape(a, -1)[order]
+        array.assign(full.reshape(array.numpy().shape))
 
     for name in _STATE + (_PREDICTED if sim.integrator == "verlet_predicted" else ()):
-        getattr(st, name).assign(stored(z[name]))
-    c.position_at_build.assign(stored(z["position_at_build"]))
-    k = c.capacity
-    count = np.zeros(n, dtype=np.int32)
-    count[:] = stored(z["neighbor_count"])
-    partner = np.zeros(n * k, dtype=np.int32)
+        put(getattr(st, name), z[name])
+    put(c.position_at_build, z["position_at_build"])
+    put(c.neighbor_count, z["neighbor_count"])
+    slot_of = np.full(int(slot_id.max()) + 1 if a else 1, -1, dtype=np.int64)  # id -> storage slot
+    slot_of[slot_id[:a]] = np.arange(a)
     flat = slot_of[z["pair_owner"]] * k + z["pair_slot"]
+    partner = np.zeros(n * k, dtype=np.int32)
     partner[flat] = slot_of[z["pair_partner"]]
-    c.neighbor_count.assign(count)
     c.neighbor_partner.assign(partner)
     for name in ("contact_history", "contact_rolling"):
-        a = getattr(c, name)
-        if name in z and len(a) == n * k:
-            full = np.zeros((n * k, 3), dtype=a.numpy().dtype)
+        springs = getattr(c, name)
+        if name in z and len(springs) == n * k:
+            full = np.zeros((n * k, 3), dtype=springs.numpy().dtype)
             full[flat] = z[name]
-            a.assign(full)
+            springs.assign(full)
     for name in ("wall_history", "wall_rolling"):
         if name in z:
-            getattr(c, name).assign(stored(z[name]).reshape(-1, 3))
+            put(getattr(c, name), z[name])
     if "wall_touching" in z:
-        c.wall_touching.assign(stored(z["wall_touching"]))
+        put(c.wall_touching, z["wall_touching"])
     status = z["status"].astype(np.int32)
     if status.shape != (dg.SIZE,):
         raise ValueError(f"load: the checkpoint's status word has shape {status.shape}, expected ({dg.SIZE},)")

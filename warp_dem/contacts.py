@@ -71,6 +71,14 @@ def make_cell_kernel(scalar):
         # its predecessor's and its own begin: disjoint writes, so any launch order gives the same array.
         k = wp.tid()
         j = wp.hash_grid_point_id(grid, k)
+        active = status[dg.ACTIVE]
+        # inactive slots [active, N) are parked in the last cell (Contacts.park) and the grid's sort is
+        # stable, so they sort after every active point: sorted positions [0, active) are the active
+        # particles, and the table below covers those alone
+        if (k < active) != (j < active):
+            status[dg.GRID_ORDER] = 1
+        if k >= active:
+            return
         x = positions[j]
         cell_position[k] = x
         cell_particle[k] = j
@@ -84,7 +92,7 @@ def make_cell_kernel(scalar):
             status[dg.GRID_ORDER] = 1
         for cell in range(prev + 1, c + 1):
             cell_first[cell] = k
-        if k == cell_position.shape[0] - 1:
+        if k == active - 1:
             for cell in range(c + 1, cell_first.shape[0]):
                 cell_first[cell] = k + 1
 
@@ -129,6 +137,11 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
         # kept first (compacted, springs and all); the cell walk then appends the new ones. The
         # result is exactly the set of j > i within reach: a kept pair passes the same test in both.
         i = wp.tid()
+        if i >= status[dg.ACTIVE]:  # an inactive slot: never listed, lists nothing
+            if i == 0:
+                status[dg.REBUILD] = 0
+                status[dg.REBUILDS] = status[dg.REBUILDS] + 1
+            return
         x = positions[i]
         ri = particle_radius[i]
         base = i * capacity
@@ -244,7 +257,7 @@ class Contacts:
     """Neighbour slots and tangential histories (pairs and walls) of a model."""
 
     def __init__(self, model: Model, skin: float, capacity: int, dt: float, max_overlap: float):
-        f, n, dev = model.features, model.num_particles, model.device
+        f, n, dev = model.features, model.capacity, model.device
         self.model, self.capacity, self.skin = model, int(capacity), float(skin)
         self.inv_dt, self.max_overlap = 1.0 / float(dt), float(max_overlap)  # for the tunnelling check
         k = self.capacity
@@ -273,7 +286,7 @@ class Contacts:
         m = self.model
         self.dims = grid_dims(positions_np, self.cell) if dims is None else tuple(int(d) for d in dims)
         self.grid = wp.HashGrid(*self.dims, device=m.device, dtype=m.features.scalar)
-        self.grid.reserve(m.num_particles)
+        self.grid.reserve(m.capacity)
         # (C+1,) first sorted position of each of the C hash cells; entry C is N
         self.cell_first = wp.zeros(int(np.prod(self.dims)) + 1, dtype=wp.int32, device=m.device)
         # the grid's own 1/cell (Warp computes it in the grid's precision), so both bucket alike
@@ -286,9 +299,9 @@ class Contacts:
         s = m.features.scalar
         self.grid.build(positions, self.cell)
         cells = [self.cell_width_inv, *self.dims]
-        wp.launch(self._sort_kernel, dim=m.num_particles, device=m.device, inputs=[self.grid.id, positions, *cells],
+        wp.launch(self._sort_kernel, dim=m.capacity, device=m.device, inputs=[self.grid.id, positions, *cells],
                   outputs=[self.cell_position, self.cell_particle, self.cell_first, status])
-        wp.launch(self._kernel, dim=m.num_particles, device=m.device,
+        wp.launch(self._kernel, dim=m.capacity, device=m.device,
                   inputs=[self.cell_position, self.cell_particle, self.cell_first, *cells, positions, velocities,
                           m.particle_radius, s(m.radius_max), s(self.skin), s(self.inv_dt), s(self.max_overlap),
                           self.capacity],
@@ -298,21 +311,41 @@ class Contacts:
     def listed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Host copies of the listed pairs: (mask (N,K) of the used slots, owner (P,), partner (P,)) in
         storage indices, slot order; for host-side work only (diagnostics, re-sorts, checkpoints)."""
-        n, k = self.model.num_particles, self.capacity
+        n, k = self.model.capacity, self.capacity
         mask = np.arange(k)[None, :] < np.minimum(self.neighbor_count.numpy(), k)[:, None]
         owner = np.repeat(np.arange(n), k).reshape(n, k)[mask]
         return mask, owner, self.neighbor_partner.numpy().reshape(n, k)[mask]
 
-    def reorder(self, perm: np.ndarray, status: wp.array) -> None:
+    def parking_point(self) -> np.ndarray:
+        """Where inactive slots are kept [m]: the centre of the grid's last hash cell, so that the grid's
+        stable sort puts them after every active particle (see ``sort_by_cell``)."""
+        return (np.asarray(self.dims, dtype=np.float64) - 0.5) * self.cell
+
+    def clear(self, lo: int, hi: int) -> None:
+        """Empty the slots [lo, hi): no listed pairs, no wall springs (for slots made inactive or new)."""
+        if hi <= lo:
+            return
+        self.neighbor_count[lo:hi].zero_()
+        p = max(self.model.num_planes, 1)
+        for springs, width in ((self.wall_history, p), (self.wall_rolling, p), (self.wall_touching, 1)):
+            if len(springs) == self.model.capacity * width:
+                springs[lo * width:hi * width].zero_()
+
+    def reorder(self, perm: np.ndarray, status: wp.array, active: int | None = None) -> None:
         """Move the lists and springs to a new storage order (new slot s holds old slot ``perm[s]``), in
-        place, on the host (outside the captured steps). A pair stays owned by its lower index: where the
+        place, on the host (outside the captured steps); pairs with a sphere that lands at a slot >=
+        ``active`` (being removed) are dropped. A pair stays owned by its lower index: where the
         order of its two spheres flips, the new owner sees the pair from the other side, so its normal
         and relative velocities change sign, and so do its tangential and rolling springs."""
-        n, k = self.model.num_particles, self.capacity
+        n, k = self.model.capacity, self.capacity
         inv = np.empty(n, dtype=np.int64)
         inv[perm] = np.arange(n)
         listed, old_owner, old_partner = self.listed()
         a, b = inv[old_owner], inv[old_partner]  # the pair's spheres in the new order
+        if active is not None:
+            stays = (a < active) & (b < active)
+            listed[listed] = stays
+            a, b = a[stays], b[stays]
         flip = a > b
         owner, partner = np.where(flip, b, a), np.where(flip, a, b)
         sign = np.where(flip, -1.0, 1.0)[:, None]
@@ -344,6 +377,8 @@ class Contacts:
                 springs.assign(np.ascontiguousarray(springs.numpy().reshape(n, p, -1)[perm].reshape(n * p, -1)))
         if len(self.wall_touching) == n:
             self.wall_touching.assign(np.ascontiguousarray(self.wall_touching.numpy()[perm]))
+        if active is not None:  # the removed spheres' wall springs go with them
+            self.clear(active, n)
 
     def touching_pairs(self, positions_np: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Host-side (i, j) index arrays of the listed pairs that overlap at ``positions_np`` (N,3),

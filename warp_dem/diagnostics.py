@@ -23,7 +23,9 @@ GRID_ORDER = 9  # 1: the hash grid's sorted order disagrees with contacts' cell 
 TUNNEL_PARTICLE = 10  # 1 + a particle that closes on a listed partner too fast for the step to resolve
 TUNNEL_PARTNER = 11  # 1 + that partner
 STRIDE_PARTICLE = 12  # 1 + a particle that moves more than its own radius in one step
-SIZE = 13
+ACTIVE = 13  # number of active particles: storage slots [0, ACTIVE) (written by the host, read by every kernel)
+LEAVING = 14  # 1: some particle's centre left the domain or entered an outlet (removed at the next check)
+SIZE = 15
 NO_STEP = 2**31 - 1
 
 
@@ -162,9 +164,12 @@ def make_energy_kernel(scalar):
         positions: wp.array(dtype=vec3),
         velocities: wp.array(dtype=vec3),
         angular_velocities: wp.array(dtype=vec3),
+        status: wp.array(dtype=wp.int32),
         energy: wp.array(dtype=wp.float64),  # (1,) J, accumulated
     ):
         i = wp.tid()
+        if i >= status[ACTIVE]:
+            return
         m = wp.float64(particle_mass[i])
         v = velocities[i]
         w = angular_velocities[i]

@@ -19,7 +19,9 @@ from . import diagnostics as dg
 
 
 @functools.cache
-def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False):
+def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, leaving: bool = False):
+    """``leaving``: the scene has a domain or outlets; a drift that takes a centre out of the domain box
+    or into an outlet box raises status[LEAVING] (the host removes the sphere at the next check)."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     quat = wp.quatd if scalar == wp.float64 else wp.quat
 
@@ -41,10 +43,18 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False):
         orientations: wp.array(dtype=quat),  # (N,) unit quaternions
         velocities_predicted: wp.array(dtype=vec3),  # (N,) m/s, written only when predicting
         angular_velocities_predicted: wp.array(dtype=vec3),  # (N,) rad/s
+        domain_lower: vec3,  # m, the box a centre must stay in (leaving only)
+        domain_upper: vec3,  # m
+        outlet_lower: wp.array(dtype=vec3),  # (O,) m, boxes that remove a centre entering them
+        outlet_upper: wp.array(dtype=vec3),  # (O,) m
         status: wp.array(dtype=wp.int32),
     ):
         i = wp.tid()
         zero = scalar(0.0)
+        if i >= status[dg.ACTIVE]:  # an inactive slot; thread 0 still counts the step
+            if i == 0 and drift_dt > zero:
+                status[dg.STEP] = status[dg.STEP] + 1
+            return
         a = forces[i] * particle_inv_mass[i] + gravity
         v = velocities[i] + kick_dt * a
         velocities[i] = v
@@ -69,6 +79,18 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False):
             torques[i] = vec3(zero, zero, zero)
             if wp.length_sq(x - position_at_build[i]) > half_skin_sq:
                 status[dg.REBUILD] = 1
+            if wp.static(leaving):
+                gone = bool(False)
+                for ax in range(3):
+                    if x[ax] < domain_lower[ax] or x[ax] > domain_upper[ax]:
+                        gone = True
+                for o in range(outlet_lower.shape[0]):
+                    lo = outlet_lower[o]
+                    hi = outlet_upper[o]
+                    if x[0] >= lo[0] and x[0] <= hi[0] and x[1] >= lo[1] and x[1] <= hi[1] and x[2] >= lo[2] and x[2] <= hi[2]:
+                        gone = True
+                if gone:
+                    status[dg.LEAVING] = 1
             if not (wp.isfinite(x) and wp.isfinite(v)):
                 wp.atomic_max(status, dg.NONFINITE_PARTICLE, i + 1)
                 wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])

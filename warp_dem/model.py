@@ -50,12 +50,15 @@ class Features:
         return pair_vec_d if self.scalar == wp.float64 else pair_vec_f
 
 
-def sphere_mass_inertia(scene: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(density [kg/m^3], mass [kg], moment of inertia [kg m^2]) of each solid sphere, I = 2/5 m R^2."""
-    rho = np.array([m.density for m in scene.materials])[scene.material_index]
+def sphere_mass_inertia(scene: Scene, radii=None, material_index=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(density [kg/m^3], mass [kg], moment of inertia [kg m^2]) of each solid sphere, I = 2/5 m R^2: the
+    scene's spheres, or spheres of ``radii`` and ``material_index`` (into ``scene.materials``)."""
+    r = scene.radii if radii is None else np.asarray(radii, dtype=np.float64)
+    mi = scene.material_index if material_index is None else np.asarray(material_index)
+    rho = np.array([m.density for m in scene.materials])[mi]
     with np.errstate(over="ignore", under="ignore"):  # check_precision names what does not fit
-        mass = 4.0 / 3.0 * np.pi * scene.radii**3 * rho
-        return rho, mass, 0.4 * mass * scene.radii**2
+        mass = 4.0 / 3.0 * np.pi * r**3 * rho
+        return rho, mass, 0.4 * mass * r**2
 
 
 def check_precision(scene: Scene, precision: str, damping: str = "restitution") -> None:
@@ -107,14 +110,17 @@ def check_precision(scene: Scene, precision: str, damping: str = "restitution") 
 
 
 class Model:
-    """Static arrays of a simulation (shapes, dtypes and units stated where they are made)."""
+    """Per-particle and per-pair constants of a simulation (shapes, dtypes and units stated where they are
+    made). Per-particle arrays have ``capacity`` slots (N below) in storage order: the scene's spheres
+    first; slots beyond the active ones hold placeholders until ``write`` fills them."""
 
     def __init__(self, scene: Scene, precision: str = "float32", damping: str = "restitution", device="cpu",
-                 rolling: str = "epsd2", specialize: bool = True):
+                 rolling: str = "epsd2", specialize: bool = True, capacity: int | None = None,
+                 radius_range: tuple | None = None):
         if precision not in ("float32", "float64"):
             raise ValueError(f"precision={precision!r}; allowed: 'float32', 'float64'")
-        if scene.num_spheres == 0:
-            raise ValueError("scene has no spheres; add some with Scene.add_spheres")
+        if scene.num_spheres == 0 and not scene.inlets:
+            raise ValueError("scene has no spheres; add some with Scene.add_spheres (or an inlet)")
         scalar = wp.float64 if precision == "float64" else wp.float32
         np_scalar = np.float64 if precision == "float64" else np.float32
         mats = scene.materials
@@ -135,15 +141,27 @@ class Model:
             self.features = Features(scalar=scalar, friction=True, walls=True, damping=damping, rolling=rolling,
                                      single_material=False)
         self.device = device
-        self.num_particles = scene.num_spheres
+        n0 = scene.num_spheres
+        self.capacity = max(n0, 1) if capacity is None else int(capacity)  # N: particle slots
         self.num_materials = nm
         self.num_planes = npl
+        self.scene_materials = list(mats)
 
-        r = scene.radii
-        _, mass, inertia = sphere_mass_inertia(scene)
-        self.radius_min, self.radius_max = float(r.min()), float(r.max())
-        self.mass_np, self.radius_np = mass, r.copy()
+        inlet_r = [b for inlet in scene.inlets for b in (inlet.radii.lo, inlet.radii.hi)]
+        every_r = np.concatenate([scene.radii, inlet_r])  # the radii that can ever be present
+        # (radius_range: a resumed run keeps its grid's cell width, whoever has left since)
+        self.radius_min, self.radius_max = ((float(every_r.min()), float(every_r.max())) if radius_range is None
+                                            else (float(radius_range[0]), float(radius_range[1])))
+        # host mirrors of the per-particle constants [m], [kg], material index; the placeholder rows
+        # (never read by a kernel) hold a sphere of the smallest radius of material 0
+        r = np.full(self.capacity, self.radius_min)
+        r[:n0] = scene.radii
+        mi = np.zeros(self.capacity, dtype=np.int32)
+        mi[:n0] = scene.material_index
+        _, mass, inertia = sphere_mass_inertia(scene, r, mi)
+        self.mass_np, self.radius_np, self.material_np = mass, r, mi
         vec3, pv = self.features.vec3, self.features.pair_vec
+        self._np_scalar = np_scalar
 
         def arr(a, dtype):
             return wp.array(np.asarray(a, dtype=np_scalar if dtype in (scalar, vec3, pv) else None),
@@ -153,7 +171,7 @@ class Model:
         self.particle_mass = arr(mass, scalar)  # (N,) kg
         self.particle_inv_mass = arr(1.0 / mass, scalar)  # (N,) 1/kg
         self.particle_inv_inertia = arr(1.0 / inertia, scalar)  # (N,) 1/(kg m^2)
-        self.particle_material = wp.array(scene.material_index.astype(np.int32), dtype=wp.int32, device=device)  # (N,)
+        self.particle_material = wp.array(mi, dtype=wp.int32, device=device)  # (N,)
         self.pair_constants = arr(np.array([pack(c) for row in pairs for c in row]).reshape(nm * nm, PAIR_WIDTH), pv)  # (M*M,)
         wall_rows = [pack(c) for row in walls for c in row] or [[0.0] * PAIR_WIDTH]
         self.wall_constants = arr(np.array(wall_rows).reshape(-1, PAIR_WIDTH), pv)  # (M*P,) or (1,) without walls
@@ -163,10 +181,26 @@ class Model:
         self.plane_normal = arr(nrm, vec3)  # (P,) unit
         self.gravity = vec3(*scene.gravity)  # m/s^2
 
+    def _particle_arrays(self):
+        return (self.particle_radius, self.particle_mass, self.particle_inv_mass, self.particle_inv_inertia,
+                self.particle_material)
+
     def reorder(self, perm: np.ndarray) -> None:
         """Move every per-particle array so that new slot s holds old slot ``perm[s]`` (in place: captured
         graphs keep pointing at the same memory)."""
-        for a in (self.particle_radius, self.particle_mass, self.particle_inv_mass, self.particle_inv_inertia,
-                  self.particle_material):
+        for a in self._particle_arrays():
             a.assign(np.ascontiguousarray(a.numpy()[perm]))
-        self.mass_np, self.radius_np = self.mass_np[perm], self.radius_np[perm]
+        self.mass_np, self.radius_np, self.material_np = self.mass_np[perm], self.radius_np[perm], self.material_np[perm]
+
+    def write(self, lo: int, radii: np.ndarray, material_index: np.ndarray) -> None:
+        """Fill slots [lo, lo + len(radii)) with spheres of ``radii`` [m] and materials (indices into the
+        scene's materials), as the constructor computes them (same float64 formula, then rounded)."""
+        hi = lo + len(radii)
+        tmp = Scene(materials=list(self.scene_materials))
+        _, mass, inertia = sphere_mass_inertia(tmp, radii, material_index)
+        s = self._np_scalar
+        values = (radii.astype(s), mass.astype(s), (1.0 / mass).astype(s), (1.0 / inertia).astype(s),
+                  np.asarray(material_index, dtype=np.int32))
+        for a, v in zip(self._particle_arrays(), values):
+            a[lo:hi].assign(v)
+        self.radius_np[lo:hi], self.mass_np[lo:hi], self.material_np[lo:hi] = radii, mass, material_index

@@ -36,7 +36,8 @@ class Options:
         fraction of the smaller radius; check_every: steps between host-side checks; energy_tolerance:
         the energy detector's allowance, a fraction of the scene's energy scale; use_graph: replay the
         steps from captured graphs; resort_every: re-sort the particles into cell order at the first
-        check after this many list builds (None: sort once, when built).
+        check after this many list builds (None: sort once, when built); capacity: particle slots,
+        allocated once (None: the scene's spheres plus everything its inlets insert, rounded up to 64).
     """
 
     dt: float | None = None
@@ -55,6 +56,7 @@ class Options:
     energy_tolerance: float = 0.01
     use_graph: bool = True
     resort_every: int | None = None
+    capacity: int | None = None
 
     def __post_init__(self):
         name = "Simulation: {}".format  # the options are given to Simulation; messages say so
@@ -72,7 +74,7 @@ class Options:
             value = getattr(self, field)
             if value is not None:
                 ck.real(name(field), value, lo, hi, lo_open=lo_open, hi_open=field == "accuracy", allowed=allowed)
-        for field in ("max_neighbors", "resort_every"):
+        for field in ("max_neighbors", "resort_every", "capacity"):
             if getattr(self, field) is not None:
                 ck.integer(name(field), getattr(self, field), 1, allowed=">= 1, or None")
         ck.real(name("max_overlap"), self.max_overlap, 0.0, 1.0, lo_open=True, allowed="0 < max_overlap <= 1")

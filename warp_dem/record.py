@@ -4,6 +4,8 @@ import math
 import sys
 import time
 
+import numpy as np
+
 from . import checks
 from .simulation import Simulation
 from .usd import SUFFIXES, UsdWriter, writable_file
@@ -24,9 +26,16 @@ class RecordInterrupted(KeyboardInterrupt):
                          f"saved to {s['path']}" if s["frames"] else "interrupted before the first frame was saved")
 
 
-def _frame(sim: Simulation):
-    st = sim.state
-    return tuple(st.numpy(name) for name in ("positions", "orientations", "velocities", "angular_velocities"))
+def _varying(sim: Simulation) -> bool:
+    """Whether the particles can come and go (then each frame carries its ids, radii and materials)."""
+    sc = sim.scene
+    return bool(sc.inlets or sc.outlets or sc.domain is not None or sim.num_active != sim.model.capacity
+                or sim.population.next_id != sim.num_active)
+
+
+def _frame(sim: Simulation, varying: bool) -> tuple:
+    x = tuple(sim.get(name) for name in ("positions", "orientations", "velocities", "angular_velocities"))
+    return x + ((sim.ids(), sim.get("radii"), sim.get("material")) if varying else ())
 
 
 def frame_plan(dt: float, duration: float, fps: float) -> tuple[int, int]:
@@ -94,18 +103,22 @@ def record(sim: Simulation, path, duration: float, fps: float = 60.0, progress: 
     interval = steps_per_frame * sim.dt
     scene = sim.scene
     planes = [(p.point, p.normal) for p in scene.planes]
+    varying = _varying(sim)
+    lo, hi = scene.bounds() if scene.num_spheres else (np.full(3, np.inf), np.full(3, -np.inf))
+    for inlet in scene.inlets:  # the walls are drawn to cover where the spheres will be
+        lo, hi = np.minimum(lo, inlet.lower), np.maximum(hi, inlet.upper)
     steps0, time0, wall = sim.steps, sim.time, 0.0
     bar = _Progress(frames) if progress else None
     writer = None
     try:
-        with UsdWriter(path, scene.radii, planes=planes, fps=1.0 / interval, bounds=scene.bounds(),
-                       materials=scene.material_index) as writer:
-            writer.write_frame(*_frame(sim))
+        with UsdWriter(path, None if varying else sim.get("radii"), planes=planes, fps=1.0 / interval,
+                       bounds=(lo, hi), materials=None if varying else sim.get("material")) as writer:
+            writer.write_frame(*_frame(sim, varying))
             for k in range(frames):
                 t0 = time.perf_counter()
                 sim.step(steps_per_frame)
                 wall += time.perf_counter() - t0
-                writer.write_frame(*_frame(sim))
+                writer.write_frame(*_frame(sim, varying))
                 if bar:
                     bar.update(k + 1, sim.time)
     except KeyboardInterrupt as e:  # the writer's exit has saved every frame written
@@ -117,7 +130,7 @@ def record(sim: Simulation, path, duration: float, fps: float = 60.0, progress: 
         if bar:
             bar.close()
     steps = sim.steps - steps0
-    n = sim.model.num_particles
+    n = sim.num_active
     return {"particles": n, "steps": steps, "simulated_seconds": steps * sim.dt, "wall_seconds": wall,
             "particle_steps_per_second": n * steps / wall if wall > 0 else float("nan"),
             "frames": frames + 1, "path": str(path), "dt": sim.dt, "fps": 1.0 / interval,

@@ -46,6 +46,9 @@ class Scene:
     material_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
     materials: list = field(default_factory=list)
     planes: list = field(default_factory=list)
+    inlets: list = field(default_factory=list)  # warp_dem.inlets.Inlet, from add_inlet
+    outlets: list = field(default_factory=list)  # (lower (3,), upper (3,)) [m] boxes, from add_outlet
+    domain: tuple | None = None  # (lower (3,), upper (3,)) [m], from set_domain
 
     def __post_init__(self):
         self.check()
@@ -79,6 +82,15 @@ class Scene:
                                  "normalises it)")
             if p.material is not None and p.material not in self.materials:
                 raise ValueError(f"Scene: planes[{k}].material must be one of Scene.materials (add_plane adds it)")
+        from .inlets import Inlet
+
+        for k, inlet in enumerate(self.inlets):
+            if not isinstance(inlet, Inlet) or max(inlet.materials) >= len(self.materials):
+                raise TypeError(f"Scene: inlets[{k}] must be a warp_dem Inlet made by add_inlet")
+        for k, box in enumerate(self.outlets + ([self.domain] if self.domain is not None else [])):
+            lo, hi = (ck.vec3(f"Scene: outlets[{k}]", b) for b in box)
+            if not (hi > lo).all():
+                raise ValueError(f"Scene: outlet or domain box {lo.tolist()} - {hi.tolist()}: upper must exceed lower")
 
     @property
     def num_spheres(self) -> int:
@@ -163,8 +175,52 @@ class Scene:
                 r = np.concatenate([r, spec.sample(max(16, int(target / spec.mean_volume() - len(r)) + 1), rng)])
             r = r[: int(np.searchsorted(np.cumsum(4.0 / 3.0 * np.pi * r**3), target)) + 1]
         r = np.sort(r)[::-1]  # largest first: the small ones fill the gaps
-        x = _random_placement(lo, hi, r, self.positions, self.radii, self.planes, rng, tries)
+        x = random_placement(lo, hi, r, self.positions, self.radii, self.planes, rng, tries)
+        if len(x) < len(r):
+            raise ValueError(f"add_box_fill: placed {len(x)} of {len(r)} spheres, then {tries} random tries found "
+                             "no free place for the next: the box is too full for random placement (it slows above "
+                             "a packing fraction of about 0.3 and jams near 0.38); lower count or packing_fraction, "
+                             "enlarge the box, or raise max_tries")
         return self.add_spheres(x, r, material, velocities=np.tile(v, (len(r), 1)))
+
+    def add_inlet(self, lower, upper, radii, material, rate=None, count=None, start=0.0, stop=None,
+                  velocity=(0.0, 0.0, 0.0), velocity_spread=0.0, seed=0) -> int:
+        """Spheres that enter during the run, in the box [lower, upper] [m] (each wholly inside it, none
+        overlapping another sphere or a plane): ``rate`` [spheres/s] from ``start`` to ``stop`` [s]
+        (None: to the end), at most ``count`` in all, or ``count`` spread evenly over [start, stop].
+        ``radii``: a number [m] or a ``warp_dem.Radii``; ``material``: a Material, or a list of
+        (Material, fraction); ``velocity`` [m/s] plus a uniform random ``velocity_spread`` [m/s] per
+        component; ``seed``: the same seed gives the same spheres. They arrive in batches at the
+        simulation's checks (every ``check_every`` steps). Returns the inlet's index."""
+        from .inlets import make_inlet
+
+        pairs = material if isinstance(material, (list, tuple)) else [(material, 1.0)]
+        if not pairs or not all(isinstance(p, (list, tuple)) and len(p) == 2 for p in pairs):
+            raise TypeError(f"add_inlet: material={material!r} must be a Material or a list of (Material, fraction)")
+        ids = [self._material_id(m) for m, _ in pairs]
+        self.inlets.append(make_inlet(lower, upper, radii, ids, [f for _, f in pairs], rate, count, start, stop,
+                                      velocity, velocity_spread, seed, self.domain))
+        return len(self.inlets) - 1
+
+    def set_domain(self, lower, upper) -> None:
+        """The box [lower, upper] [m] the run takes place in: a sphere whose centre leaves it is removed
+        at the next check (``sim.removed`` lists it). Without a domain a sphere may fly anywhere."""
+        lo, hi = ck.vec3("set_domain: lower", lower), ck.vec3("set_domain: upper", upper)
+        if not (hi > lo).all():
+            raise ValueError(f"set_domain: upper={hi.tolist()} must exceed lower={lo.tolist()} on every axis")
+        for k, inlet in enumerate(self.inlets):
+            if (np.asarray(inlet.lower) < lo).any() or (np.asarray(inlet.upper) > hi).any():
+                raise ValueError(f"set_domain: inlet {k}'s box is not inside the domain {lo.tolist()} - {hi.tolist()}")
+        self.domain = (lo, hi)
+
+    def add_outlet(self, lower, upper) -> int:
+        """A box [lower, upper] [m] that removes every sphere whose centre enters it (at the next check),
+        such as the space below a silo's orifice. Returns the outlet's index."""
+        lo, hi = ck.vec3("add_outlet: lower", lower), ck.vec3("add_outlet: upper", upper)
+        if not (hi > lo).all():
+            raise ValueError(f"add_outlet: upper={hi.tolist()} must exceed lower={lo.tolist()} on every axis")
+        self.outlets.append((lo, hi))
+        return len(self.outlets) - 1
 
     def reordered(self, order: np.ndarray) -> "Scene":
         """A copy whose sphere k is this scene's sphere ``order[k]`` (same materials, planes, gravity)."""
@@ -172,7 +228,7 @@ class Scene:
                                    velocities=self.velocities[order],
                                    angular_velocities=self.angular_velocities[order],
                                    material_index=self.material_index[order], materials=list(self.materials),
-                                   planes=list(self.planes))
+                                   planes=list(self.planes), inlets=list(self.inlets), outlets=list(self.outlets))
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned box around all spheres [m]."""
@@ -182,10 +238,11 @@ class Scene:
         return (self.positions - r).min(0), (self.positions + r).max(0)
 
 
-def _random_placement(lo, hi, r, others_x, others_r, planes, rng, tries: int) -> np.ndarray:
+def random_placement(lo, hi, r, others_x, others_r, planes, rng, tries: int) -> np.ndarray:
     """Centres for spheres of radii ``r`` [m], in order, drawn uniformly in [lo + r, hi - r] until one
     overlaps nothing placed before it, no sphere (others_x, others_r) and no plane (centre at least r in
-    front). A hash of cells of the largest diameter finds the neighbours to test."""
+    front). A hash of cells of the largest diameter finds the neighbours to test. Stops at the first
+    sphere that ``tries`` draws cannot place: returns the centres of those placed, (k, 3), k <= len(r)."""
     cell = 2.0 * max(float(r.max()), float(others_r.max()) if len(others_r) else 0.0)
     near = (others_x + others_r[:, None] > lo - cell).all(1) & (others_x - others_r[:, None] < hi + cell).all(1)
     first = int(near.sum())
@@ -221,8 +278,5 @@ def _random_placement(lo, hi, r, others_x, others_r, planes, rng, tries: int) ->
             insert(c, radius)
             break
         else:
-            raise ValueError(f"add_box_fill: placed {k} of {len(r)} spheres, then {tries} random tries found no free "
-                             "place for the next: the box is too full for random placement (it slows above a packing "
-                             "fraction of about 0.3 and jams near 0.38); lower count or packing_fraction, enlarge the "
-                             "box, or raise max_tries")
+            break
     return xs[first:count]

@@ -16,9 +16,11 @@ import warp as wp
 
 from . import checks as ck
 from . import diagnostics as dg
+from . import population as pop
 from .contacts import Contacts, spatial_order
+from .inlets import with_inlet_spheres
 from .integrate import make_integrate_kernel
-from .model import Model, check_precision
+from .model import Model, check_precision, sphere_mass_inertia
 from .options import Options
 from .physics.forces import make_force_kernel
 from .scene import Scene
@@ -42,9 +44,27 @@ def _options(scene, options, keywords) -> Options:
         raise TypeError(f"Simulation: options={options!r} must be a warp_dem.Options (give dt= and the others "
                         "by keyword)")
     scene.check()  # its fields may have been set or changed by hand
-    if scene.num_spheres == 0:
-        raise ValueError("Simulation: scene has no spheres; add some with Scene.add_spheres")
+    if scene.num_spheres == 0 and not scene.inlets:
+        raise ValueError("Simulation: scene has no spheres; add some with Scene.add_spheres (or an inlet)")
     return options
+
+
+def _capacity(scene: Scene, capacity) -> int:
+    """Particle slots: as given, or the initial spheres plus all the inlets insert, rounded up to 64."""
+    n0 = scene.num_spheres
+    if capacity is not None:
+        if capacity < max(n0, 1):
+            raise ValueError(f"Simulation: capacity={capacity} is below the scene's {n0} spheres; allowed: >= "
+                             f"{max(n0, 1)}")
+        return int(capacity)
+    total = n0
+    for k, inlet in enumerate(scene.inlets):
+        if not np.isfinite(inlet.total):
+            raise ValueError(f"Simulation: capacity=None, but inlet {k} never stops (a rate with neither count nor "
+                             "stop), so the slots it needs are unknown; give capacity= (the most particles present "
+                             "at once), or a count or stop for the inlet")
+        total += int(np.ceil(inlet.total))
+    return total if not scene.inlets else int(64 * np.ceil(total / 64))
 
 
 def _check_capacity(max_neighbors: int, n: int, bytes_per_slot: int, device, most_useful: int) -> None:
@@ -86,29 +106,34 @@ class Simulation:
         integrator = o.integrator or "verlet"
         precision, dt, accuracy = o.precision, o.dt, o.accuracy
         self.scene = scene
-        r_max = float(scene.radii.max())
+        capacity = _capacity(scene, o.capacity)
+        # what the time step and the checks must allow for: the spheres, and those the inlets will bring
+        design = with_inlet_spheres(scene)
+        r_max = float(design.radii.max())
         self.skin = 0.4 * r_max if o.skin is None else float(o.skin)
-        # particles are stored in the hash grid's cell order (memory locality); order[k] is the scene
-        # index of internal particle k, and state.numpy() / error messages use the scene's numbering
-        check_precision(scene, precision, o.damping)  # before the sort's kernel runs
-        # (_restore: Simulation.load gives the storage order and grid of the run it resumes, for the same bits)
+        check_precision(design, precision, o.damping)  # before the sort's kernel runs
+        # particles are stored in the hash grid's cell order (memory locality): slot k holds the scene's
+        # sphere order[k] (its id); _restore: Simulation.load gives the storage order and grid of the run
+        # it resumes, and the ids of the scene's spheres, for the same bits
         order = (spatial_order(scene.positions, 2.0 * r_max, self.device) if _restore is None  # any skin
                  else np.asarray(_restore["order"], dtype=np.int64))
-        scene = self._scene = scene.reordered(order)
-        self.model = Model(scene, precision, o.damping, self.device, o.rolling, o.specialize)
+        ids = np.arange(scene.num_spheres) if _restore is None else np.asarray(_restore["ids"], dtype=np.int64)
+        scene = scene.reordered(order)
+        self.model = Model(scene, precision, o.damping, self.device, o.rolling, o.specialize, capacity,
+                           None if _restore is None else _restore["radius_range"])
         np_s = np.float64 if precision == "float64" else np.float32
-        auto_dt, self.rayleigh_time = automatic_dt(self.model, scene)
+        auto_dt, self.rayleigh_time = automatic_dt(self.model, design)
         if dt is None:
             self.dt = _check_dt(auto_dt, np_s, f"automatic: min(0.2 t_R, t_H/20) with t_R={self.rayleigh_time:.3g} s")
         else:
             self.dt = _check_dt(float(dt), np_s, "given")
         self.choice = f"dt={self.dt:.4g} s ({'given' if dt is not None else 'min(0.2 t_R, t_H/20)'}), {integrator}"
         if accuracy is not None:
-            self.dt, integrator, self.choice = accuracy_choice(self.model, scene, float(accuracy))
+            self.dt, integrator, self.choice = accuracy_choice(self.model, design, float(accuracy))
             self.dt = _check_dt(self.dt, np_s, f"from accuracy={accuracy}")
         self.integrator = integrator
         predicted = integrator == "verlet_predicted"
-        self.state = State(self.model, scene, order, predicted)
+        self.state = State(self.model, scene, ids[order], predicted)
         m, f = self.model, self.model.features
         ratio = m.radius_max / m.radius_min
         max_neighbors = o.max_neighbors
@@ -119,26 +144,42 @@ class Simulation:
         # fit within reach + skin of the largest one
         shrunk = (1.0 - min(o.max_overlap, 0.5)) * m.radius_min
         most = int(np.ceil(((2.0 * m.radius_max + self.skin + m.radius_min) / shrunk) ** 3))
-        _check_capacity(int(max_neighbors), m.num_particles,
+        _check_capacity(int(max_neighbors), m.capacity,
                         4 + vec_bytes * (int(f.friction) + int(f.rolling_history)), self.device, max(most, 1))
         self.contacts = Contacts(m, self.skin, max_neighbors, self.dt, float(o.max_overlap))
-        self.contacts.size_grid(scene.positions, None if _restore is None else _restore["dims"])
+        # the grid covers the spheres, the inlets and the domain (a periodic hash: what leaves it is still found)
+        boxes = [b for inlet in design.inlets for b in (inlet.lower, inlet.upper)]
+        extent = np.concatenate([design.positions, np.reshape(boxes, (-1, 3)),
+                                 np.reshape(design.domain if design.domain is not None else [], (-1, 3))])
+        self.contacts.size_grid(extent, None if _restore is None else _restore["dims"])
+        self.state.park(scene.num_spheres, self.contacts.parking_point())
         self.max_overlap = float(o.max_overlap)
         self.check_every = int(o.check_every)
-        v_ref = o.damping_reference_speed or max(expected_impact_speed(scene), 1e-3)
+        v_ref = o.damping_reference_speed or max(expected_impact_speed(design), 1e-3)
         self.damping_reference_speed = float(v_ref)
         # (Hertz peak overlap / radius, speed) at the fastest expected impact: tells a physical overlap
         # (too soft a material) from one that a smaller dt would remove
-        speed = expected_impact_speed(scene)
-        self._peak_overlap = (peak_overlap(self.model, scene, speed), speed)
+        speed = expected_impact_speed(design)
+        self._peak_overlap = (peak_overlap(self.model, design, speed), speed)
         self.time = 0.0
         self.steps = 0
         status = np.zeros(dg.SIZE, dtype=np.int32)
         status[dg.ERROR_STEP] = dg.NO_STEP
+        status[dg.ACTIVE] = scene.num_spheres
         self.status = wp.array(status, dtype=wp.int32, device=self.device)
+        self.population = pop.Population(float(np.sum(sphere_mass_inertia(scene)[1])), scene.num_spheres,
+                                         scene.inlets)
 
         s = f.scalar
-        self._integrate = make_integrate_kernel(s, rotation=f.rotation, predict=predicted)
+        leaving = scene.domain is not None or bool(scene.outlets)
+        self._integrate = make_integrate_kernel(s, rotation=f.rotation, predict=predicted, leaving=leaving)
+        vec3 = f.vec3
+        big = float(np.finfo(np_s).max)
+        domain = scene.domain if scene.domain is not None else ((-big,) * 3, (big,) * 3)
+        outlets = scene.outlets or [((big,) * 3, (-big,) * 3)]  # an empty box: nothing is inside
+        self._domain = [vec3(*np.asarray(b, dtype=np_s)) for b in domain]
+        self._outlets = [wp.array(np.array([o_[k] for o_ in outlets], dtype=np_s), dtype=vec3, device=self.device)
+                         for k in (0, 1)]
         self._forces = make_force_kernel(f, predicted)
         st, c = self.state, self.contacts
         self._force_args = [m.particle_radius, m.particle_mass, m.particle_material, m.pair_constants,
@@ -154,7 +195,7 @@ class Simulation:
             return [m.particle_inv_mass, m.particle_inv_inertia, m.gravity, s(kick), s(drift), half_skin_sq,
                     s(0.5 * self.dt), c.position_at_build, st.forces, st.torques, st.positions, st.velocities,
                     st.angular_velocities, st.orientations, st.velocities_predicted,
-                    st.angular_velocities_predicted, self.status]
+                    st.angular_velocities_predicted, *self._domain, *self._outlets, self.status]
 
         # velocity Verlet: kick dt/2, drift, forces, kick dt/2 (consecutive half kicks fused); symplectic
         # Euler: kick dt with the forces of the previous positions, then drift (no closing kick)
@@ -176,6 +217,7 @@ class Simulation:
         # the options in effect, resolved (what Simulation.load needs to rebuild this run exactly)
         self.options = dataclasses.replace(o, dt=self.dt, integrator=integrator, accuracy=None, skin=self.skin,
                                            max_neighbors=int(max_neighbors), device=str(self.device),
+                                           capacity=self.model.capacity,
                                            damping_reference_speed=self.damping_reference_speed)
         self.resort_every, self._sorted_at = o.resort_every, self.rebuilds
         self._graphs = None
@@ -184,13 +226,13 @@ class Simulation:
 
     # --- the algorithm -------------------------------------------------------------------------
     def _launch_forces(self):
-        wp.launch(self._forces, dim=self.model.num_particles, inputs=self._force_args, device=self.device)
+        wp.launch(self._forces, dim=self.model.capacity, inputs=self._force_args, device=self.device)
 
     def _rebuild(self):
         self.contacts.rebuild(self.state.positions, self.state.velocities, self.status)
 
     def _integrate_pass(self, integrate_args):
-        wp.launch(self._integrate, dim=self.model.num_particles, inputs=integrate_args, device=self.device)
+        wp.launch(self._integrate, dim=self.model.capacity, inputs=integrate_args, device=self.device)
 
     def _substep(self, integrate_args):
         self._integrate_pass(integrate_args)
@@ -254,6 +296,8 @@ class Simulation:
             self.steps += k
             self.time = self.steps * self.dt
             self._check(block=k)
+            if pop.exchange(self):  # particles left or entered: the energy bound restarts from here
+                self._energy_bound, self._energy_scale = self._energy_budget()
             if self.resort_every and self.rebuilds - self._sorted_at >= self.resort_every:
                 self.resort()
 
@@ -277,12 +321,13 @@ class Simulation:
         """Read the device status word (once per ``check_every`` steps) and the energy budget."""
         status = self.status.numpy()
         if initial and status[dg.OVERFLOW_COUNT] <= self.contacts.capacity:  # else dg.check names the overflow
-            x = self.state.positions.numpy().astype(np.float64)
+            a = self.population.active
+            x = self.state.positions.numpy()[:a].astype(np.float64)
             i, j = pairs = self.contacts.touching_pairs(x)
             coincident = np.any(np.all(x[i] == x[j], axis=1))  # the force pass has no normal for these
             if coincident or status[dg.OVERLAP_PARTICLE] or status[dg.WALL_PARTICLE]:
-                planes = [(p.point, p.normal) for p in self._scene.planes]
-                raise ValueError(dg.initial_overlaps(x, self.model.radius_np, pairs, planes, self.order,
+                planes = [(p.point, p.normal) for p in self.scene.planes]
+                raise ValueError(dg.initial_overlaps(x, self.model.radius_np[:a], pairs, planes, self.order,
                                                      self.max_overlap))
         dg.check(status, self.contacts.capacity, self.dt, self.rayleigh_time, self.max_overlap, self.order,
                  self._peak_overlap, self._on_course)
@@ -291,51 +336,51 @@ class Simulation:
 
     def _on_course(self, k: int) -> list[int]:
         """Internal indices of the spheres on sphere k's course over one step (see dg.on_course)."""
-        st = self.state
-        return dg.on_course(st.positions.numpy().astype(np.float64), st.velocities.numpy().astype(np.float64),
-                            self.model.radius_np, self.dt, k)
+        st, a = self.state, self.population.active
+        return dg.on_course(st.positions.numpy()[:a].astype(np.float64),
+                            st.velocities.numpy()[:a].astype(np.float64), self.model.radius_np[:a], self.dt, k)
 
     def mechanical_energy(self) -> float:
         """Kinetic plus gravitational energy [J] (potential zero at the origin), reduced on the device."""
         m, st = self.model, self.state
         self._energy.zero_()
-        wp.launch(self._energy_kernel, dim=m.num_particles, device=self.device,
+        wp.launch(self._energy_kernel, dim=m.capacity, device=self.device,
                   inputs=[m.particle_mass, m.particle_inv_inertia, m.gravity, st.positions, st.velocities,
-                          st.angular_velocities], outputs=[self._energy])
+                          st.angular_velocities, self.status], outputs=[self._energy])
         return float(self._energy.numpy()[0])
 
     def elastic_energy(self) -> float:
         """Hertz elastic energy [J] of every touching pair and sphere-wall contact, on the host in float64."""
-        m, sc = self.model, self._scene
-        x = self.state.positions.numpy().astype(np.float64)
+        m, a = self.model, self.population.active
+        x = self.state.positions.numpy()[:a].astype(np.float64)
         i, j = self.contacts.touching_pairs(x)
-        mi = sc.material_index
+        mi = m.material_np[:a]
         youngs = np.array([[p.youngs for p in row] for row in m.pairs])[mi[i], mi[j]]
         wall_youngs = (np.array([[p.youngs for p in row] for row in m.wall_pairs]).reshape(m.num_materials, -1)[mi]
-                       if m.num_planes else np.zeros((m.num_particles, 0)))
-        planes = [(p.point, p.normal) for p in sc.planes]
-        return dg.elastic_energy(x, m.radius_np, np.stack([i, j], 1), youngs, planes, wall_youngs)
+                       if m.num_planes else np.zeros((a, 0)))
+        planes = [(p.point, p.normal) for p in self.scene.planes]
+        return dg.elastic_energy(x, m.radius_np[:a], np.stack([i, j], 1), youngs, planes, wall_youngs)
 
     def _energy_budget(self) -> tuple[float, float]:
         """Kinetic + gravitational energy can never exceed its initial value plus the initial elastic
         energy: walls are at rest and every other force conserves or dissipates. Returns that bound and
         an energy scale (initial kinetic + elastic + the potential energy of falling to the lowest sphere or floor)."""
-        m, sc = self.model, self._scene
-        x = self.state.positions.numpy().astype(np.float64)
+        m, a, sc = self.model, self.population.active, self.scene
+        x = self.state.positions.numpy()[:a].astype(np.float64)
         w0 = self.elastic_energy()
         e0 = self.mechanical_energy()
         g = np.linalg.norm(sc.gravity)
-        fall = float(np.sum(m.mass_np * g * fall_heights(sc)))
+        fall = float(np.sum(m.mass_np[:a] * g * fall_heights(x, sc.gravity, sc.planes)))
         # potential energy noise of positions rounded to the precision, far from the origin
         eps = np.finfo(np.float64 if m.features.scalar == wp.float64 else np.float32).eps
-        size = np.abs(x).max() + m.radius_max
-        noise = float(np.sum(m.mass_np) * g * 1e3 * eps * size)
+        size = (np.abs(x).max() if a else 0.0) + m.radius_max
+        noise = float(np.sum(m.mass_np[:a]) * g * 1e3 * eps * size)
         # the elastic energy the precision cannot resolve: every contact a sphere can have (6 neighbours,
         # 3 walls) at an overlap of a few rounding steps of its position, W = 8/15 E* sqrt(R*) delta^(5/2).
         # Round-off alone moves that much energy in and out of a packing at rest: 256 touching float32
         # spheres of 1 mm without gravity gained 2.5e-16 J, 1.5x the energy scale, a false runaway)
         youngs = max(c.youngs for row in m.pairs + m.wall_pairs for c in row)
-        contacts = m.num_particles * (6 + min(m.num_planes, 3))
+        contacts = max(a, 1) * (6 + min(m.num_planes, 3))
         resolution = contacts * 8.0 / 15.0 * youngs * np.sqrt(m.radius_max) * (4.0 * eps * size) ** 2.5
         return e0 + w0, max(self.kinetic_energy() + w0 + fall + noise, resolution, 1e-300)
 
@@ -343,7 +388,7 @@ class Simulation:
         e = self.mechanical_energy()
         gain = (e - self._energy_bound) / self._energy_scale
         if gain > self.energy_tolerance:
-            v = np.linalg.norm(self.state.velocities.numpy(), axis=1)
+            v = np.linalg.norm(self.state.velocities.numpy()[:self.population.active], axis=1)
             raise dg.SimulationError(
                 f"energy runaway: kinetic + gravitational energy exceeds its initial bound by {gain:.3g} of the "
                 f"scene's energy scale ({self._energy_scale:.3g} J) within steps {self.steps - block}-"
@@ -355,21 +400,27 @@ class Simulation:
     GETTABLE = SETTABLE + ("orientations", "forces", "torques", "radii", "material")
 
     def ids(self) -> np.ndarray:
-        """The particle ids, increasing (int64): the rows of ``get``. A sphere's id is its index in the
-        order the scene added it; ids never change. (The Warp arrays ``state.positions`` etc. are in
-        storage order, an internal detail; ``state.particle_id`` gives the id in each slot.)"""
-        return np.arange(self.model.num_particles, dtype=np.int64)
+        """The ids of the active particles, increasing (int64): the rows of ``get``. The scene's spheres
+        have ids 0..N-1 in the order added, inserted ones the next ids; ids never change and are never
+        reused. (The Warp arrays ``state.positions`` etc. are in storage order, an internal detail, with
+        inactive slots past the active ones; ``state.particle_id`` gives the id in each slot, -1 if none.)"""
+        return np.sort(self.order[:self.population.active])
+
+    def _rows(self) -> np.ndarray:
+        """The storage slot of each row of ``get`` (the active slots in increasing id order)."""
+        return np.argsort(self.order[:self.population.active], kind="stable")
 
     def get(self, name: str) -> np.ndarray:
         """A NumPy copy of a per-particle quantity, row k for ``ids()[k]``: positions [m], velocities
         [m/s], angular_velocities [rad/s], orientations (x, y, z, w), forces [N] and torques [N m] of the
         last force pass, radii [m], material (index into ``scene.materials``)."""
         ck.choice("get: name", name, self.GETTABLE)
+        rows = self._rows()
         if name == "radii":
-            return self.scene.radii.copy()
+            return self.model.radius_np[rows].copy()
         if name == "material":
-            return self.scene.material_index.copy()
-        return self.state.numpy(name)
+            return self.model.material_np[rows].astype(np.int64)
+        return getattr(self.state, name).numpy()[rows]
 
     def set(self, name: str, values) -> None:
         """Write positions [m], velocities [m/s] or angular_velocities [rad/s] of every particle, rows in
@@ -378,15 +429,17 @@ class Simulation:
         and are refused, leaving the state as it was, if two spheres would overlap by more than
         max_overlap. The energy budget restarts from the new state."""
         ck.choice("set: name", name, self.SETTABLE)
-        n = self.model.num_particles
-        a = ck.real_array(f"set: {name}", values, (n, 3))
+        rows = self._rows()
+        a = ck.real_array(f"set: {name}", values, (len(rows), 3))
         np_s = np.float64 if self.model.features.scalar == wp.float64 else np.float32
         with np.errstate(over="ignore"):
-            stored = a.astype(np_s)[self.order]
-        if not np.isfinite(stored).all():
+            values = a.astype(np_s)
+        if not np.isfinite(values).all():
             raise ValueError(f"set: {name} holds values not representable in {np.dtype(np_s).name}")
         target = getattr(self.state, name)
         before = target.numpy().copy()  # on the CPU numpy() is a view of the array
+        stored = before.copy()
+        stored[rows] = values
         target.assign(stored)
         if name == "positions":
             try:
@@ -421,12 +474,13 @@ class Simulation:
         locality for a flow that mixes), carrying every array, pair and spring along; results change by
         round-off only (the sums run in another order). On the host, between steps: ``resort_every``
         calls it at the checks once that many list builds have passed since the last sort."""
-        perm = spatial_order(self.state.positions.numpy().astype(np.float64), 2.0 * self.model.radius_max,
-                             self.device)
+        a = self.population.active
+        perm = np.concatenate([spatial_order(self.state.positions.numpy()[:a].astype(np.float64),
+                                             2.0 * self.model.radius_max, self.device),
+                               np.arange(a, self.model.capacity)])
         self.model.reorder(perm)
         self.state.reorder(perm)
         self.contacts.reorder(perm, self.status)
-        self._scene = self._scene.reordered(perm)
         self._sorted_at = self.rebuilds
 
     # --- checkpoints ---------------------------------------------------------------------------
@@ -462,9 +516,30 @@ class Simulation:
         return int(self.status.numpy()[dg.REBUILDS])
 
     def kinetic_energy(self) -> float:
-        st = self.state
-        return dg.kinetic_energy(self.model.mass_np, self.model.radius_np, st.velocities.numpy().astype(float),
-                                 st.angular_velocities.numpy().astype(float))
+        st, a, m = self.state, self.population.active, self.model
+        return dg.kinetic_energy(m.mass_np[:a], m.radius_np[:a], st.velocities.numpy()[:a].astype(float),
+                                 st.angular_velocities.numpy()[:a].astype(float))
+
+    @property
+    def num_active(self) -> int:
+        """Particles in the run now (the scene's, plus those inserted, less those removed)."""
+        return self.population.active
+
+    @property
+    def removed(self) -> pop.Removed:
+        """The particles removed so far by the domain or an outlet: (ids, times [s]), in removal order."""
+        p = self.population
+        return pop.Removed(np.array(p.removed_ids, dtype=np.int64), np.array(p.removed_times, dtype=np.float64))
+
+    def stats(self) -> dict:
+        """Particle bookkeeping now: counts and masses [kg] of the initial, inserted, removed and active
+        particles (active = initial + inserted - removed, in count and mass), the inlets' shortfall
+        (spheres due that found no free place yet) and the capacity (particle slots)."""
+        p, a = self.population, self.population.active
+        return {"time": self.time, "initial": p.initial, "initial_mass": p.initial_mass, "inserted": p.inserted,
+                "inserted_mass": p.inserted_mass, "removed": len(p.removed_ids), "removed_mass": p.removed_mass,
+                "active": a, "active_mass": float(np.sum(self.model.mass_np[:a])),
+                "shortfall": sum(f.shortfall(self.time) for f in p.feeds), "capacity": self.model.capacity}
 
     def memory_bytes(self) -> int:
         """Bytes held on the device by the state, model and contacts."""

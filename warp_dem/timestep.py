@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import Model
+from .model import Model, sphere_mass_inertia
 from .scene import Scene
 
 HERTZ_CONSTANT = 2.86827  # t_c = 2.86827 (m*^2 / (R* E*^2 v))^(1/5), physics-reference §2 (quadrature)
@@ -22,16 +22,17 @@ def hertz_time(m_eff, r_eff, youngs_eff, speed):
     return HERTZ_CONSTANT * (m_eff**2 / (r_eff * youngs_eff**2 * speed)) ** 0.2
 
 
-def fall_heights(scene: Scene) -> np.ndarray:
-    """How far each sphere can fall along gravity [m]: down to the lowest sphere or floor plane."""
-    g = np.asarray(scene.gravity)
+def fall_heights(positions: np.ndarray, gravity, planes) -> np.ndarray:
+    """How far each sphere at ``positions`` (N,3) [m] can fall along ``gravity``: down to the lowest
+    sphere or floor plane [m]."""
+    g = np.asarray(gravity, dtype=np.float64)
     gn = np.linalg.norm(g)
-    if gn == 0:
-        return np.zeros(scene.num_spheres)
+    if gn == 0 or len(positions) == 0:
+        return np.zeros(len(positions))
     down = g / gn
-    depth = scene.positions @ down  # grows downwards
+    depth = positions @ down  # grows downwards
     lowest = depth.max()
-    for p in scene.planes:
+    for p in planes:
         if np.dot(p.normal, down) < -1e-12:  # a floor facing up against gravity
             lowest = max(lowest, float(p.point @ down))
     return np.clip(lowest - depth, 0.0, None)
@@ -41,7 +42,7 @@ def expected_impact_speed(scene: Scene) -> float:
     """Fastest normal impact a scene can produce [m/s]: the largest initial surface speed plus the
     speed gained by falling through the scene's height along gravity (down to its lowest plane)."""
     surface = np.linalg.norm(scene.velocities, axis=1) + scene.radii * np.linalg.norm(scene.angular_velocities, axis=1)
-    fall = np.sqrt(2.0 * np.linalg.norm(scene.gravity) * fall_heights(scene).max())
+    fall = np.sqrt(2.0 * np.linalg.norm(scene.gravity) * fall_heights(scene.positions, scene.gravity, scene.planes).max())
     return float(surface.max() + fall)
 
 
@@ -55,13 +56,14 @@ def peak_overlap(model: Model, scene: Scene, speed: float) -> float:
     largest sphere of each; twice ``speed`` between two spheres, as ``automatic_dt``) or sphere on a
     wall, at impact ``speed`` [m/s] (pairs only where there are two spheres). Damping only lowers it."""
     worst = 0.0
+    mass = sphere_mass_inertia(scene)[1]
     present = [k for k in range(len(scene.materials)) if (scene.material_index == k).any()]
     big = {k: int(np.flatnonzero(scene.material_index == k)[np.argmax(scene.radii[scene.material_index == k])])
            for k in present}
     for k in present:
-        r1, m1 = scene.radii[big[k]], model.mass_np[big[k]]
+        r1, m1 = scene.radii[big[k]], mass[big[k]]
         for k2 in present if scene.num_spheres > 1 else ():
-            r2, m2 = scene.radii[big[k2]], model.mass_np[big[k2]]
+            r2, m2 = scene.radii[big[k2]], mass[big[k2]]
             d = hertz_peak_overlap(m1 * m2 / (m1 + m2), r1 * r2 / (r1 + r2), model.pairs[k][k2].youngs, 2.0 * speed)
             worst = max(worst, d / min(r1, r2))
         for c in model.wall_pairs[k]:
@@ -74,12 +76,13 @@ def _times(model: Model, scene: Scene) -> tuple[float, float]:
     t_r = np.inf
     t_h = np.inf
     v = expected_impact_speed(scene)
+    mass = sphere_mass_inertia(scene)[1]
     for k, mat in enumerate(scene.materials):
         sel = scene.material_index == k
         if not sel.any():
             continue
         r = scene.radii[sel].min()
-        m = model.mass_np[sel].min()
+        m = mass[sel].min()
         t_r = min(t_r, rayleigh_time(r, mat.density, mat.shear_modulus, mat.poisson_ratio))
         if v > 0:
             for k2, row in enumerate(model.pairs[k]):

@@ -131,6 +131,17 @@ def _check_array(name, a, shape):
     return a
 
 
+def _check_radii(radii, allow_empty=False):
+    radii = checks.real_array("radii", radii)  # rejects bools and strings that asarray would take
+    if radii.ndim != 1 or (radii.size == 0 and not allow_empty):
+        raise ValueError(f"radii: expected shape (N,) with N >= 1, got {radii.shape}")
+    bad = ~(np.isfinite(radii) & (radii > 0))
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(f"radii: must be finite and > 0, radii[{i}] = {radii[i]}")
+    return radii
+
+
 def _wall_quad(point, normal, center, side):
     """4 corners (m) of a square of ``side`` in the plane, around the projection of ``center``."""
     n = normal / np.linalg.norm(normal)
@@ -145,7 +156,11 @@ def _wall_quad(point, normal, center, side):
 class UsdWriter:
     """Writes a DEM run as a UsdGeom.PointInstancer animation.
 
-    path: ``.usdc`` (binary) or ``.usda`` (text). radii: (N,) m, > 0.
+    path: ``.usdc`` (binary) or ``.usda`` (text). radii: (N,) m, > 0, for a fixed set of N particles
+    with ids 0..N-1; or None for a run whose particles come and go: then each ``write_frame`` gives the
+    ids, radii and materials of that frame, authored as time samples of the instancer's ids,
+    protoIndices, scales and primvars (per-frame arrays: usdview and every Hydra viewer draw the
+    instances of each frame's arrays, so a new particle appears at the frame it entered).
     planes: (point (3,) m, normal (3,)) walls, drawn as square quads of side
     1.2 x the largest extent of ``bounds`` ((min xyz), (max xyz)) m, or 1 m.
     fps: playback frames per second. save_every: frames between saves to disk.
@@ -154,13 +169,8 @@ class UsdWriter:
 
     def __init__(self, path, radii, planes=(), fps=60.0, save_every=10, bounds=None, up_axis="Z", materials=None):
         self._path = writable_file("path", path, SUFFIXES)
-        radii = checks.real_array("radii", radii)  # rejects bools and strings that asarray would take
-        if radii.ndim != 1 or radii.size == 0:
-            raise ValueError(f"radii: expected shape (N,) with N >= 1, got {radii.shape}")
-        bad = ~(np.isfinite(radii) & (radii > 0))
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise ValueError(f"radii: must be finite and > 0, radii[{i}] = {radii[i]}")
+        self._varying = radii is None
+        radii = np.ones(1) if self._varying else _check_radii(radii)
         fps = checks.real("fps", fps, lo=0.0, lo_open=True)
         save_every = checks.integer("save_every", save_every, lo=1)
         checks.choice("up_axis", up_axis, ("Y", "Z"))
@@ -185,25 +195,29 @@ class UsdWriter:
         protos = UsdGeom.Scope.Define(stage, "/World/Particles/Prototypes")
         proto = _define_sphere_prototype(stage, protos.GetPath().AppendChild(PROTOTYPE_NAME))
         pi.CreatePrototypesRel().SetTargets([proto.GetPath()])
-        # Fixed particle count: these are static (default-time) values.
-        pi.CreateProtoIndicesAttr(Vt.IntArray.FromNumpy(np.zeros(self._n, np.int32)))
-        pi.CreateIdsAttr(Vt.Int64Array.FromNumpy(np.arange(self._n, dtype=np.int64)))
-        pi.CreateScalesAttr(Vt.Vec3fArray.FromNumpy(np.repeat(radii[:, None], 3, 1).astype(np.float32)))
         # per-instance primvars, so a viewer can colour or filter by them: the radius [m] and the index of
         # the material in the scene's list (0 for all without ``materials``)
         api = UsdGeom.PrimvarsAPI(pi.GetPrim())
-        api.CreatePrimvar("radius", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex).Set(
-            Vt.FloatArray.FromNumpy(radii.astype(np.float32)))
-        mat = np.zeros(self._n, np.int64) if materials is None else checks.real_array("materials", materials,
-                                                                                     (self._n,))
-        if (mat < 0).any() or (mat != np.round(mat)).any():
-            raise ValueError("materials: expected (N,) indices >= 0 into the scene's materials")
-        api.CreatePrimvar("materialIndex", Sdf.ValueTypeNames.IntArray, UsdGeom.Tokens.vertex).Set(
-            Vt.IntArray.FromNumpy(mat.astype(np.int32)))
+        self._who = (pi.CreateIdsAttr(), pi.CreateProtoIndicesAttr(), pi.CreateScalesAttr(),
+                     api.CreatePrimvar("radius", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex).GetAttr(),
+                     api.CreatePrimvar("materialIndex", Sdf.ValueTypeNames.IntArray, UsdGeom.Tokens.vertex).GetAttr())
+        if not self._varying:  # a fixed set of particles: static (default-time) values
+            self._set_who(Usd.TimeCode.Default(), np.arange(self._n), radii, materials)
         self._attrs = (pi.CreatePositionsAttr(), pi.CreateOrientationsAttr(),
                        pi.CreateVelocitiesAttr(), pi.CreateAngularVelocitiesAttr(),
                        pi.CreateExtentAttr())
         self._define_walls(planes, bounds)
+
+    def _set_who(self, t, ids, radii, materials):
+        n = len(radii)
+        mat = np.zeros(n, np.int64) if materials is None or n == 0 else checks.real_array("materials", materials, (n,))
+        if (mat < 0).any() or (mat != np.round(mat)).any():
+            raise ValueError("materials: expected (N,) indices >= 0 into the scene's materials")
+        values = (Vt.Int64Array.FromNumpy(np.asarray(ids, dtype=np.int64)), Vt.IntArray.FromNumpy(np.zeros(n, np.int32)),
+                  Vt.Vec3fArray.FromNumpy(np.repeat(radii[:, None], 3, 1).astype(np.float32)),
+                  Vt.FloatArray.FromNumpy(radii.astype(np.float32)), Vt.IntArray.FromNumpy(mat.astype(np.int32)))
+        for attr, value in zip(self._who, values):
+            attr.Set(value, t)
 
     def _remove_leftovers(self):
         """Delete the temporaries of an earlier writer for this target that was killed while saving: ours,
@@ -242,30 +256,45 @@ class UsdWriter:
         """Number of frames written so far."""
         return self._frames
 
-    def write_frame(self, positions, orientations, velocities, angular_velocities):
+    def write_frame(self, positions, orientations, velocities, angular_velocities, ids=None, radii=None,
+                    materials=None):
         """Author one frame and return its index (= time code).
 
         positions (N,3) m; orientations (N,4) quaternions (x, y, z, w) as wp.quat;
-        velocities (N,3) m/s; angular_velocities (N,3) rad/s (stored in deg/s per the schema).
+        velocities (N,3) m/s; angular_velocities (N,3) rad/s (stored in deg/s per the schema). For a
+        writer made with radii=None: the frame's ``ids`` (N,), ``radii`` (N,) m and ``materials`` (N,)
+        too (N may change from frame to frame, and may be 0).
         """
         if self._closed:
             raise RuntimeError("write_frame: writer is closed")
+        if self._varying != (ids is not None):
+            raise ValueError("write_frame: ids, radii and materials are given exactly when the writer was made "
+                             "with radii=None")
+        if self._varying:
+            ids = np.asarray(checks.real_array("ids", ids) if len(ids) else np.zeros(0), dtype=np.int64)
+            radii = _check_radii(radii, allow_empty=True) if len(ids) else np.zeros(0)
+            if radii.shape != ids.shape:
+                raise ValueError(f"radii: expected shape {ids.shape} (one per id), got {radii.shape}")
+            self._n, self._reach = len(ids), _REACH * radii
         n = self._n
         x = _check_array("positions", positions, (n, 3))
         q = _check_array("orientations", orientations, (n, 4))
         v = _check_array("velocities", velocities, (n, 3))
         w = _check_array("angular_velocities", angular_velocities, (n, 3))
         t = Usd.TimeCode(self._frames)
-        lo, hi = (x - self._reach[:, None]).min(axis=0), (x + self._reach[:, None]).max(axis=0)
+        lo, hi = ((x - self._reach[:, None]).min(axis=0), (x + self._reach[:, None]).max(axis=0)) if n else (
+            np.zeros(3), np.zeros(3))
         pos, ori, vel, ang, ext = self._attrs
         try:
+            if self._varying:
+                self._set_who(t, ids, radii, materials)
             pos.Set(Vt.Vec3fArray.FromNumpy(x.astype(np.float32)), t)
             ori.Set(Vt.QuathArray.FromNumpy(q.astype(np.float16)), t)  # same xyzw layout
             vel.Set(Vt.Vec3fArray.FromNumpy(v.astype(np.float32)), t)
             ang.Set(Vt.Vec3fArray.FromNumpy(np.degrees(w).astype(np.float32)), t)
             ext.Set(Vt.Vec3fArray.FromNumpy(np.array([lo, hi], np.float32)), t)
         except BaseException:  # Ctrl-C between two Sets: no half-authored frame reaches the file
-            for attr in self._attrs:
+            for attr in self._attrs + (self._who if self._varying else ()):
                 attr.ClearAtTime(t)
             raise
         self._frames += 1
@@ -348,6 +377,20 @@ def read_usd(path):
     if pi is None:
         raise ValueError(f"path={os.fspath(path)!r} holds no PointInstancer")
     times = pi.GetPositionsAttr().GetTimeSamples()
+    if pi.GetIdsAttr().GetNumTimeSamples():  # particles come and go: per-frame lists
+        def frames(attr, dtype, k=None):
+            out = [np.asarray(attr.Get(Usd.TimeCode(t)), dtype) for t in times]
+            return [a.reshape(-1, k) if k else a for a in out]
+
+        api = UsdGeom.PrimvarsAPI(pi.GetPrim())
+        return {"fps": stage.GetTimeCodesPerSecond(), "frames": len(times), "varying": True,
+                "ids": frames(pi.GetIdsAttr(), np.int64),
+                "radii": frames(api.GetPrimvar("radius").GetAttr(), np.float64),
+                "materials": frames(api.GetPrimvar("materialIndex").GetAttr(), np.int64),
+                "positions": frames(pi.GetPositionsAttr(), np.float32, 3),
+                "orientations": frames(pi.GetOrientationsAttr(), np.float32, 4),
+                "velocities": frames(pi.GetVelocitiesAttr(), np.float32, 3),
+                "angular_velocities": [np.radians(a) for a in frames(pi.GetAngularVelocitiesAttr(), np.float64, 3)]}
     ids = np.asarray(pi.GetIdsAttr().Get(), np.int64)
 
     def samples(attr, dtype, k):  # (F, N, k), also for F = 0

@@ -60,6 +60,8 @@ def make_force_kernel(features: Features, predicted: bool = False):
         status: wp.array(dtype=wp.int32),
     ):
         i = wp.tid()
+        if i >= status[dg.ACTIVE]:  # an inactive slot (capacity not in use): no particle, no pairs
+            return
         zero = scalar(0.0)
         xi_zero = vec3(zero, zero, zero)
         x = positions[i]

@@ -154,8 +154,8 @@ class ContactHistory:
 
 
 def _sample(sim, geometry):
-    x = sim.state.numpy("positions").astype(np.float64)
-    f = sim.state.numpy("forces").astype(np.float64)
+    x = sim.get("positions").astype(np.float64)
+    f = sim.get("forces").astype(np.float64)
     return geometry(x, f)
 
 
@@ -264,7 +264,7 @@ def normal_impact(solid: Solid | str, radius: float, speed: float, *, wall: bool
     sim = wd.Simulation(scene, dt=dt, precision=precision, device=device)
     dt_fraction = dt / ref.contact_time
     h = run_contact(sim, geometry, max_steps=int(10.0 / dt_fraction) + 10)
-    v = sim.state.numpy("velocities").astype(np.float64)
+    v = sim.get("velocities").astype(np.float64)
     e = v[0, 2] / speed if wall else (v[1, 0] - v[0, 0]) / (2.0 * speed)
     inside = h.overlap > 0.0
     t0, t1 = _contact_interval(h)
@@ -368,8 +368,8 @@ def case4(theta: float, dt_fraction: float = 0.01, speed: float = 3.9, restituti
     scene.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), None)
     sim = wd.Simulation(scene, dt=dt, precision=precision, device=device)
     run_contact(sim, lambda x, f: (radius - x[0, 2], f[0, 2]), max_steps=int(10.0 / dt_fraction) + 10)
-    v = sim.state.numpy("velocities").astype(np.float64)[0]
-    w = sim.state.numpy("angular_velocities").astype(np.float64)[0]
+    v = sim.get("velocities").astype(np.float64)[0]
+    w = sim.get("angular_velocities").astype(np.float64)[0]
     # contact normal n = -z (sphere to wall): v_c = v + R w x n, so v_cx = v_x - R w_y
     vcx = v[0] - radius * w[1]
     mu1e = friction * (1.0 + restitution)
@@ -426,8 +426,8 @@ def case7(omega0: float, dt_fraction: float = 0.01, speed: float = 0.2, restitut
         return 2.0 * radius - np.linalg.norm(x[1] - x[0]), -np.dot(f[0], n)
 
     run_contact(sim, geometry, max_steps=int(10.0 / dt_fraction) + 10)
-    v = sim.state.numpy("velocities").astype(np.float64)
-    w = sim.state.numpy("angular_velocities").astype(np.float64)
+    v = sim.get("velocities").astype(np.float64)
+    w = sim.get("angular_velocities").astype(np.float64)
     return CounterSpin(omega0=omega0, dt=dt, e_n=float(np.dot(v[1] - v[0], n) / (2.0 * speed)),
                        tangential_velocity=float(np.abs(tangential(v)).max()),
                        spin_error=float(np.abs(w - w0).max() / omega0), tangential_force=max(ft))

@@ -143,8 +143,8 @@ def spin_impact(solid: Solid | str, radius: float, v_n: float, v_t: float = 0.0,
     vc0, _ = _contact_velocity(np.array(scene.velocities, dtype=np.float64),
                                np.array(scene.angular_velocities, dtype=np.float64), radius, r2)
     run_contact(sim, geometry, max_steps=int(10.0 / dt_fraction) + 10)
-    v = sim.state.numpy("velocities").astype(np.float64)
-    w = sim.state.numpy("angular_velocities").astype(np.float64)
+    v = sim.get("velocities").astype(np.float64)
+    w = sim.get("angular_velocities").astype(np.float64)
     vc1, rw1 = _contact_velocity(v, w, radius, r2)
     return SpinImpact(case=case, dt=dt, mu=friction, e=restitution, v_cn=-vc0[2], v_cn_out=vc1[2],
                       v_st=vc0[0], v_st_out=vc1[0], spin_out=rw1)

@@ -121,7 +121,7 @@ def _run_box(pos, vel, side, dt, steps, every, precision):
     ts, es, ws = [], [], []
 
     def sample():
-        e, w = audit(sim.state.numpy("positions").astype(np.float64), sim.state.numpy("velocities").astype(np.float64))
+        e, w = audit(sim.get("positions").astype(np.float64), sim.get("velocities").astype(np.float64))
         ts.append(sim.time)
         es.append(e)
         ws.append(w)

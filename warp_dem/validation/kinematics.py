@@ -99,9 +99,9 @@ def _record(sim, steps: int) -> dict:
     t, x, v, w = [sim.time], [], [], []
 
     def sample():
-        x.append(sim.state.numpy("positions")[0].astype(np.float64))
-        v.append(sim.state.numpy("velocities")[0].astype(np.float64))
-        w.append(sim.state.numpy("angular_velocities")[0].astype(np.float64))
+        x.append(sim.get("positions")[0].astype(np.float64))
+        v.append(sim.get("velocities")[0].astype(np.float64))
+        w.append(sim.get("angular_velocities")[0].astype(np.float64))
 
     sample()
     for _ in range(steps):

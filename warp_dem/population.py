@@ -1,0 +1,150 @@
+"""Which storage slots hold particles, and the particles' comings and goings.
+
+The active particles are always the storage slots [0, active); the device reads the count from the
+status word (``diagnostics.ACTIVE``), so the captured steps stay valid whatever it is, and every kernel
+returns at once for a slot beyond it. Inactive slots are parked in the hash grid's last cell (see
+``contacts.sort_by_cell``): never in the cell table, the neighbour list or the force pass.
+
+Insertion and removal happen on the host, at the checks between blocks of steps:
+- insertion writes the new particles into slots [active, active + n) and asks for a list rebuild;
+- removal moves the leaving particles to the end of the active range with the one ``reorder`` path
+  (their pairs and springs are dropped) and parks their slots.
+Ids are handed out in order and never reused.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from . import diagnostics as dg
+from .inlets import InletFeed
+
+
+class Removed(NamedTuple):
+    """The particles removed so far: ``ids`` (int64) and the simulated ``times`` [s] of removal."""
+
+    ids: np.ndarray
+    times: np.ndarray
+
+
+class Population:
+    """Active count, next id, inlet progress and the record of removals of one run."""
+
+    def __init__(self, initial_mass: float, n0: int, inlets):
+        self.active = self.next_id = self.initial = n0
+        self.initial_mass = float(initial_mass)
+        self.feeds = [InletFeed(inlet, k) for k, inlet in enumerate(inlets)]
+        self.inserted, self.inserted_mass = 0, 0.0
+        self.removed_ids: list[int] = []
+        self.removed_times: list[float] = []
+        self.removed_mass = 0.0
+
+    def save(self) -> dict:
+        return dict(active=self.active, next_id=self.next_id, initial=self.initial, initial_mass=self.initial_mass,
+                    inserted=self.inserted, inserted_mass=self.inserted_mass, removed_ids=self.removed_ids,
+                    removed_times=self.removed_times, removed_mass=self.removed_mass,
+                    feeds=[f.save() for f in self.feeds])
+
+    def restore(self, d: dict) -> None:
+        for key in ("active", "next_id", "initial", "inserted"):
+            setattr(self, key, int(d[key]))
+        for key in ("initial_mass", "inserted_mass", "removed_mass"):
+            setattr(self, key, float(d[key]))
+        self.removed_ids = [int(i) for i in d["removed_ids"]]
+        self.removed_times = [float(t) for t in d["removed_times"]]
+        for feed, saved in zip(self.feeds, d["feeds"]):
+            feed.restore(saved)
+
+
+def _status(sim, **slots) -> None:
+    """Write status-word entries from the host (read, change, write back: on a GPU numpy() is a copy)."""
+    st = sim.status.numpy().copy()
+    for name, value in slots.items():
+        st[getattr(dg, name)] = value
+    sim.status.assign(st)
+
+
+def leaving(sim) -> np.ndarray:
+    """Storage slots of the active particles whose centre is outside the domain or inside an outlet, by
+    the integrate kernel's test, in the simulation's precision."""
+    a = sim.population.active
+    x = sim.state.positions.numpy()[:a]
+    s = x.dtype.type
+    out = np.zeros(a, dtype=bool)
+    sc = sim.scene
+    if sc.domain is not None:
+        lo, hi = (np.asarray(b).astype(s) for b in sc.domain)
+        out |= ((x < lo) | (x > hi)).any(1)
+    for lo, hi in sc.outlets:
+        out |= ((x >= lo.astype(s)) & (x <= hi.astype(s))).all(1)
+    return np.flatnonzero(out)
+
+
+def remove(sim, slots: np.ndarray) -> None:
+    """Make the particles in storage ``slots`` inactive: recorded in ``sim.removed``, their pairs and
+    springs dropped, the rest keeping their relative storage order."""
+    pop, n = sim.population, sim.model.capacity
+    a = pop.active
+    gone = np.zeros(n, dtype=bool)
+    gone[slots] = True
+    keep = np.flatnonzero(~gone[:a])
+    perm = np.concatenate([keep, np.sort(slots), np.arange(a, n)])
+    pop.removed_ids += sorted(int(i) for i in sim.state.order[slots])
+    pop.removed_times += [sim.time] * len(slots)
+    pop.removed_mass += float(np.sum(sim.model.mass_np[slots]))
+    pop.active = len(keep)
+    sim.model.reorder(perm)
+    sim.state.reorder(perm)
+    sim.contacts.reorder(perm, sim.status, active=pop.active)
+    sim.state.park(pop.active, sim.contacts.parking_point())
+    _status(sim, ACTIVE=pop.active, LEAVING=0)
+
+
+def insert(sim, positions, radii, material_index, velocities, who: str) -> None:
+    """New particles, with the next ids, in slots [active, active + n): at rest in spin, no contacts yet
+    (placement leaves no overlap); the neighbour list is rebuilt before the next force pass."""
+    pop, n, cap = sim.population, len(radii), sim.model.capacity
+    if pop.active + n > cap:
+        raise dg.SimulationError(
+            f"capacity exceeded: {who} has {n} spheres due at t = {sim.time:.6g} s but only {cap - pop.active} of "
+            f"capacity={cap} particle slots are free ({pop.active} active); raise Simulation(..., capacity=) to at "
+            f"least {pop.active + n} (the default holds the initial spheres plus everything the inlets insert)",
+            sim.steps, (), ("capacity",))
+    lo = pop.active
+    ids = np.arange(pop.next_id, pop.next_id + n)
+    sim.model.write(lo, radii, material_index)
+    sim.state.write(lo, ids, positions, velocities, np.zeros((n, 3)))
+    sim.contacts.clear(lo, lo + n)
+    sim.contacts.position_at_build[lo:lo + n].assign(sim.state.positions.numpy()[lo:lo + n].copy())
+    pop.active += n
+    pop.next_id += n
+    pop.inserted += n
+    pop.inserted_mass += float(np.sum(sim.model.mass_np[lo:lo + n]))
+    _status(sim, ACTIVE=pop.active, REBUILD=1)
+
+
+def exchange(sim) -> bool:
+    """At a check: remove the particles that left, then insert what each inlet has due. Returns whether
+    anything changed."""
+    pop = sim.population
+    changed = False
+    if sim.status.numpy()[dg.LEAVING]:
+        slots = leaving(sim)
+        if len(slots):
+            remove(sim, slots)
+            changed = True
+        else:  # a centre on the boundary that the host, in float64 of the same values, sees inside
+            _status(sim, LEAVING=0)
+    planes = sim.scene.planes
+    for feed in pop.feeds:
+        if feed.inlet.due(sim.time) <= feed.inserted:
+            continue
+        a = pop.active
+        x = sim.state.positions.numpy()[:a].astype(np.float64)
+        batch = feed.batch(sim.time, x, sim.model.radius_np[:a], planes)
+        if batch is not None and len(batch[1]):
+            insert(sim, *batch, who=f"inlet {feed.index}")
+            changed = True
+    return changed
