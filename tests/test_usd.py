@@ -73,10 +73,25 @@ def test_round_trip(tmp_path, suffix):
         pts = np.asarray(UsdGeom.Mesh(stage.GetPrimAtPath(f"/World/Walls/Wall_{k}")).GetPointsAttr().Get())
         p, n = np.asarray(p, float), np.asarray(n, float)
         np.testing.assert_allclose((pts - p) @ n, 0.0, atol=1e-6)  # on the plane
-        np.testing.assert_allclose(pts.mean(axis=0), centre - np.dot(centre - p, n) * n, atol=1e-6)
-        sides = np.linalg.norm(np.diff(pts, axis=0, append=pts[:1]), axis=1)
-        np.testing.assert_allclose(sides, 2.4, rtol=1e-6)  # 1.2 x the largest bounds extent
+        q, m = (np.asarray(x, float) for x in planes[1 - k])
+        assert ((pts - q) @ (m / np.linalg.norm(m)) >= -1e-6).all()  # cut to the side the other one faces
+        assert len(pts) >= 3 and np.abs(pts - centre).max() <= 1.2 * 2.0  # within 1.2 x the bounds' extent
         assert np.cross(pts[1] - pts[0], pts[2] - pts[1]) @ n > 0  # winding faces the normal
+
+
+def test_a_box_of_planes_is_drawn_as_its_faces(tmp_path):
+    """Planes are drawn as the scene's walls: each cut by the others, not squares sized to the spheres."""
+    planes = [((0, 0, 0), (0, 0, 1)), ((0, 0, 0), (1, 0, 0)), ((0.3, 0, 0), (-1, 0, 0)), ((0, 0, 0), (0, 1, 0)),
+              ((0, 0.2, 0), (0, -1, 0))]
+    path = tmp_path / "box.usda"
+    with UsdWriter(path, np.ones(1) * 0.01, planes=planes, bounds=((0, 0, 0), (0.3, 0.2, 0.5))):
+        pass
+    stage = Usd.Stage.Open(str(path))
+    floor = np.asarray(UsdGeom.Mesh(stage.GetPrimAtPath("/World/Walls/Wall_0")).GetPointsAttr().Get())
+    np.testing.assert_allclose(floor.min(0), [0, 0, 0], atol=1e-6)
+    np.testing.assert_allclose(floor.max(0), [0.3, 0.2, 0], atol=1e-6)  # exactly the box's bottom
+    side = np.asarray(UsdGeom.Mesh(stage.GetPrimAtPath("/World/Walls/Wall_2")).GetPointsAttr().Get())
+    assert np.allclose(side[:, 0], 0.3) and side[:, 2].min() >= -1e-6 and np.ptp(side[:, 1]) == pytest.approx(0.2)
 
 
 def test_instance_transforms(tmp_path):

@@ -10,6 +10,8 @@ from .materials import Material, pair_constants
 from .options import Options
 from .scene import Plane, Scene
 from .simulation import Simulation
+from .walls import Motion, load_mesh
 
-__all__ = ["Material", "Options", "Plane", "Radii", "Scene", "Simulation", "SimulationError", "pair_constants"]
+__all__ = ["Material", "Motion", "Options", "Plane", "Radii", "Scene", "Simulation", "SimulationError", "load_mesh",
+           "pair_constants"]
 __version__ = "0.1.0"

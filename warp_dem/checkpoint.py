@@ -16,6 +16,7 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+import warp as wp
 
 from . import diagnostics as dg
 from .files import atomic_path
@@ -25,7 +26,7 @@ from .options import Options
 from .scene import Scene
 
 FORMAT = "warp_dem checkpoint"
-VERSION = 2  # 2: capacity, inlets, outlets, domain and the removed particles
+VERSION = 3  # 2: capacity, inlets, outlets, domain, removed particles; 3: meshes, wall motion, gravity
 _MATERIAL_FIELDS = ("density", "youngs_modulus", "poisson_ratio", "restitution", "friction", "static_friction",
                     "rolling_friction")
 #: per-particle state arrays, saved by id; the predicted velocities exist only with "verlet_predicted"
@@ -73,15 +74,40 @@ def save(sim, path, internals: dict) -> None:
         x = getattr(c, name).numpy()
         if len(x) == n * k:
             data[name] = x.reshape(n, k, 3)[listed]
-    for name in ("wall_history", "wall_rolling"):
-        x = getattr(c, name).numpy()
-        if m.num_planes and len(x) == n * m.num_planes:
-            data[name] = by_id(x).reshape(a, m.num_planes, 3)
-    if len(c.wall_touching) == n:
-        data["wall_touching"] = by_id(c.wall_touching.numpy())
+    # every per-particle wall array (plane springs, mesh candidates, mesh springs keyed by surface), by id
+    for name, width in _wall_arrays(sim):
+        data[name] = by_id(getattr(c, name).numpy().reshape(n, -1))
+    # the walls: planes and meshes as added (positions at t = 0), their motion as it is now
+    for q, mesh in enumerate(sc.meshes):
+        data[f"mesh{q}_vertices"], data[f"mesh{q}_triangles"] = mesh.vertices, mesh.triangles
+    meta["walls"] = dict(order=[list(w) for w in sc.wall_order], state=sim.walls.state(),
+                         planes=[_wall_meta(p_, sc) for p_ in sc.planes],
+                         meshes=[dict(_wall_meta(q, sc), name=q.name) for q in sc.meshes])
+    data["meta"] = np.array(json.dumps(meta))
     with atomic_path(target) as tmp:
         with open(tmp, "wb") as fh:
             np.savez(fh, **data)
+
+
+def _wall_arrays(sim):
+    """(name, width) of the contacts' per-particle wall arrays that this simulation keeps."""
+    c, n = sim.contacts, sim.model.capacity
+    names = {id(a): name for name, a in vars(c).items() if isinstance(a, wp.array)}
+    return [(names[id(a)], w) for a, w in c._per_particle(max(sim.model.num_planes, 1)) if w and len(a) == n * w]
+
+
+def _wall_meta(wall, sc) -> dict:
+    m = wall.motion
+    return dict(material=-1 if wall.material is None else sc.materials.index(wall.material),
+                motion=None if m is None else [list(m.linear_velocity), list(m.angular_velocity), list(m.origin),
+                                               m.start, m.stop],
+                surface_velocity=list(wall.surface_velocity))
+
+
+def _motion(d):
+    from .walls import Motion
+
+    return None if d is None else Motion(*d)
 
 
 def _open(path):
@@ -115,7 +141,7 @@ def load(path, device=None):
 
     meta, z = _open(path)
     missing = [key for key in ("options", "dt", "steps", "choice", "grid_dims", "gravity", "internals", "population",
-                               "boxes", "radius_range") if key not in meta]
+                               "boxes", "radius_range", "walls") if key not in meta]
     if missing:
         raise ValueError(f"load: path={os.fspath(path)!r} lacks {', '.join(missing)} in its metadata: not a complete "
                          "checkpoint")
@@ -130,8 +156,15 @@ def load(path, device=None):
         for a, b in zip(starts, np.r_[starts[1:], len(mi)]):
             scene.add_spheres(z["positions"][a:b], z["radii"][a:b], mats[mi[a]], velocities=z["velocities"][a:b],
                               angular_velocities=z["angular_velocities"][a:b])
-        for point, normal, mk in zip(z["plane_point"], z["plane_normal"], z["plane_material"]):
-            scene.add_plane(point, normal, None if mk < 0 else mats[mk])
+        walls = meta["walls"]
+        for point, normal, d in zip(z["plane_point"], z["plane_normal"], walls["planes"]):
+            scene.add_plane(point, normal, None if d["material"] < 0 else mats[d["material"]], motion=_motion(d["motion"]),
+                            surface_velocity=d["surface_velocity"])
+        for q, d in enumerate(walls["meshes"]):
+            scene.add_mesh(z[f"mesh{q}_vertices"], z[f"mesh{q}_triangles"], None if d["material"] < 0
+                           else mats[d["material"]], motion=_motion(d["motion"]),
+                           surface_velocity=d["surface_velocity"], name=d["name"])
+        scene.wall_order = [tuple(w) for w in walls["order"]]
         boxes = meta["boxes"]
         scene.inlets = [Inlet.from_dict(d) for d in boxes["inlets"]]
         scene.outlets = [tuple(np.asarray(b, dtype=np.float64) for b in o) for o in boxes["outlets"]]
@@ -179,11 +212,9 @@ def _restore_arrays(sim, meta, z, order):
             full = np.zeros((n * k, 3), dtype=springs.numpy().dtype)
             full[flat] = z[name]
             springs.assign(full)
-    for name in ("wall_history", "wall_rolling"):
-        if name in z:
-            put(getattr(c, name), z[name])
-    if "wall_touching" in z:
-        put(c.wall_touching, z["wall_touching"])
+    for name, _ in _wall_arrays(sim):
+        put(getattr(c, name), z[name])
+    sim.walls.restore(meta["walls"]["state"])
     status = z["status"].astype(np.int32)
     if status.shape != (dg.SIZE,):
         raise ValueError(f"load: the checkpoint's status word has shape {status.shape}, expected ({dg.SIZE},)")

@@ -141,6 +141,7 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
             if i == 0:
                 status[dg.REBUILD] = 0
                 status[dg.REBUILDS] = status[dg.REBUILDS] + 1
+                status[dg.BUILD_STEP] = status[dg.STEP]
             return
         x = positions[i]
         ri = particle_radius[i]
@@ -220,6 +221,7 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
         if i == 0:
             status[dg.REBUILD] = 0
             status[dg.REBUILDS] = status[dg.REBUILDS] + 1
+            status[dg.BUILD_STEP] = status[dg.STEP]
 
     return build_neighbors
 
@@ -256,7 +258,11 @@ def spatial_order(positions_np: np.ndarray, cell: float, device) -> np.ndarray:
 class Contacts:
     """Neighbour slots and tangential histories (pairs and walls) of a model."""
 
-    def __init__(self, model: Model, skin: float, capacity: int, dt: float, max_overlap: float):
+    #: mesh-wall history slots per sphere: the smooth surfaces it can touch at once
+    MESH_CONTACTS = 4
+
+    def __init__(self, model: Model, skin: float, capacity: int, dt: float, max_overlap: float,
+                 triangle_capacity: int = 32, walls=None):
         f, n, dev = model.features, model.capacity, model.device
         self.model, self.capacity, self.skin = model, int(capacity), float(skin)
         self.inv_dt, self.max_overlap = 1.0 / float(dt), float(max_overlap)  # for the tunnelling check
@@ -280,6 +286,20 @@ class Contacts:
         self.cell_position = wp.zeros(n, dtype=f.vec3, device=dev)  # (N,) m, positions in the grid's cell order
         self.cell_particle = wp.zeros(n, dtype=wp.int32, device=dev)  # (N,) particle index at each sorted position
         self.grid = self.cell_first = None
+        # mesh walls: candidate triangles of each sphere (K_T slots, from the BVH at each build) and the
+        # contact history of the smooth surfaces it touches (K_H slots keyed by 1 + surface id)
+        self.walls = walls  # physics.wall_motion.WallState: the walls' poses for the broad phase
+        kt = self.triangle_capacity = int(triangle_capacity) if f.meshes else 0
+        kh = self.MESH_CONTACTS if f.meshes else 0
+        self.candidate_count = wp.zeros(max(n if kt else 1, 1), dtype=wp.int32, device=dev)  # (N,)
+        self.candidate_triangle = wp.zeros(max(n * kt, 1), dtype=wp.int32, device=dev)  # (N*K_T,) global triangle
+        self.mesh_key = wp.zeros(max(n * kh, 1), dtype=wp.int32, device=dev)  # (N*K_H,) 1 + surface id, 0: empty
+        self.mesh_history = wp.zeros(max(n * kh if f.friction else 1, 1), dtype=f.vec3, device=dev)  # (N*K_H,) m
+        self.mesh_rolling = wp.zeros(max(n * kh if f.rolling_history else 1, 1), dtype=f.vec3, device=dev)  # N m
+        if f.meshes:
+            from .physics.meshes import make_candidates_kernel
+
+            self._candidates = make_candidates_kernel(f.scalar)
 
     def size_grid(self, positions_np: np.ndarray, dims: tuple | None = None) -> None:
         """Size the hash grid to the points' extent (or to ``dims``, as a restored run had it)."""
@@ -307,6 +327,13 @@ class Contacts:
                           self.capacity],
                   outputs=[self.neighbor_count, self.neighbor_partner, self.contact_history, self.contact_rolling,
                            self.position_at_build, status])
+        if m.features.meshes:
+            wl = self.walls
+            wp.launch(self._candidates, dim=m.capacity, device=m.device,
+                      inputs=[m.particle_radius, m.mesh_id, m.mesh_first_triangle, m.mesh_vertices, m.mesh_triangles,
+                              s(self.skin), positions, wl.rotation, wl.translation, m.num_planes,
+                              self.triangle_capacity],
+                      outputs=[self.candidate_count, self.candidate_triangle, status])
 
     def listed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Host copies of the listed pairs: (mask (N,K) of the used slots, owner (P,), partner (P,)) in
@@ -327,9 +354,15 @@ class Contacts:
             return
         self.neighbor_count[lo:hi].zero_()
         p = max(self.model.num_planes, 1)
-        for springs, width in ((self.wall_history, p), (self.wall_rolling, p), (self.wall_touching, 1)):
-            if len(springs) == self.model.capacity * width:
+        for springs, width in self._per_particle(p):
+            if width and len(springs) == self.model.capacity * width:
                 springs[lo * width:hi * width].zero_()
+
+    def _per_particle(self, p):
+        """The wall arrays with ``width`` entries per particle slot (moved by ``reorder``)."""
+        return ((self.wall_history, p), (self.wall_rolling, p), (self.wall_touching, 1), (self.candidate_count, 1),
+                (self.candidate_triangle, self.triangle_capacity), (self.mesh_key, self.MESH_CONTACTS),
+                (self.mesh_history, self.MESH_CONTACTS), (self.mesh_rolling, self.MESH_CONTACTS))
 
     def reorder(self, perm: np.ndarray, status: wp.array, active: int | None = None) -> None:
         """Move the lists and springs to a new storage order (new slot s holds old slot ``perm[s]``), in
@@ -372,11 +405,10 @@ class Contacts:
                 springs.assign(new)
         self.position_at_build.assign(np.ascontiguousarray(self.position_at_build.numpy()[perm]))
         p = max(self.model.num_planes, 1)
-        for springs in (self.wall_history, self.wall_rolling):
-            if len(springs) == n * p:
-                springs.assign(np.ascontiguousarray(springs.numpy().reshape(n, p, -1)[perm].reshape(n * p, -1)))
-        if len(self.wall_touching) == n:
-            self.wall_touching.assign(np.ascontiguousarray(self.wall_touching.numpy()[perm]))
+        for springs, width in self._per_particle(p):
+            if width and len(springs) == n * width:
+                old = springs.numpy()
+                springs.assign(np.ascontiguousarray(old.reshape(n, width, -1)[perm].reshape(old.shape)))
         if active is not None:  # the removed spheres' wall springs go with them
             self.clear(active, n)
 
@@ -391,5 +423,6 @@ class Contacts:
     def memory_bytes(self) -> int:
         arrays = [self.neighbor_count, self.neighbor_partner, self.contact_history, self.position_at_build,
                   self.wall_history, self.contact_rolling, self.wall_rolling, self.wall_touching, self.cell_position,
-                  self.cell_particle, self.cell_first]
+                  self.cell_particle, self.cell_first, self.candidate_count, self.candidate_triangle, self.mesh_key,
+                  self.mesh_history, self.mesh_rolling]
         return sum(a.capacity for a in arrays)

@@ -25,7 +25,10 @@ TUNNEL_PARTNER = 11  # 1 + that partner
 STRIDE_PARTICLE = 12  # 1 + a particle that moves more than its own radius in one step
 ACTIVE = 13  # number of active particles: storage slots [0, ACTIVE) (written by the host, read by every kernel)
 LEAVING = 14  # 1: some particle's centre left the domain or entered an outlet (removed at the next check)
-SIZE = 15
+BUILD_STEP = 15  # the step count at the last neighbour-list build
+WALL_OVERFLOW_COUNT = 16  # most mesh-wall candidates or contacts seen beyond their slots
+WALL_OVERFLOW_PARTICLE = 17  # 1 + a particle whose mesh-wall slots overflowed
+SIZE = 18
 NO_STEP = 2**31 - 1
 
 
@@ -45,7 +48,8 @@ class SimulationError(RuntimeError):
 
 
 def check(status: np.ndarray, capacity: int, dt: float, rayleigh_time: float, max_overlap: float,
-          order: np.ndarray, peak_overlap: tuple[float, float] | None = None, on_course=None) -> None:
+          order: np.ndarray, peak_overlap: tuple[float, float] | None = None, on_course=None,
+          wall_capacity: int = 0) -> None:
     """Raise ``SimulationError`` with a diagnostic if the status word reports a problem. Every flagged
     condition is listed (the first in time is not known per condition: the step is the first of any);
     each names one particle that raised it (the highest internal index), by its scene id ``order[k]``.
@@ -94,6 +98,13 @@ def check(status: np.ndarray, capacity: int, dt: float, rayleigh_time: float, ma
         raise SimulationError(f"neighbour capacity exceeded: particle {p} has {status[OVERFLOW_COUNT]} candidate "
                               f"neighbours but max_neighbors={capacity}; raise Simulation(..., max_neighbors=) to at "
                               f"least {status[OVERFLOW_COUNT]}{then}", step, [p] + ids, ["overflow"] + causes)
+    if status[WALL_OVERFLOW_COUNT]:
+        p = who(WALL_OVERFLOW_PARTICLE)
+        raise SimulationError(f"mesh-wall capacity exceeded: particle {p} has {status[WALL_OVERFLOW_COUNT]} mesh "
+                              f"triangles within reach of it but max_wall_triangles={wall_capacity} (or touches more "
+                              "than 4 smooth surfaces at once); raise Simulation(..., max_wall_triangles=), or "
+                              "use a coarser mesh (triangles no smaller than the spheres)", step, [p] + ids,
+                              ["overflow"] + causes)
     if status[GRID_ORDER]:
         raise SimulationError("internal error: the wp.HashGrid sorted its points in an order that "
                               "warp_dem.contacts' cell index does not reproduce (has Warp's cell hash changed?); "
@@ -160,7 +171,7 @@ def make_energy_kernel(scalar):
     def mechanical_energy(
         particle_mass: wp.array(dtype=scalar),  # (N,) kg
         particle_inv_inertia: wp.array(dtype=scalar),  # (N,) 1/(kg m^2)
-        gravity: vec3,  # m/s^2
+        gravity: wp.array(dtype=vec3),  # (1,) m/s^2
         positions: wp.array(dtype=vec3),
         velocities: wp.array(dtype=vec3),
         angular_velocities: wp.array(dtype=vec3),
@@ -175,7 +186,7 @@ def make_energy_kernel(scalar):
         w = angular_velocities[i]
         ke = wp.float64(0.5) * m * wp.float64(wp.dot(v, v))
         ke += wp.float64(0.5) * wp.float64(wp.dot(w, w)) / wp.float64(particle_inv_inertia[i])
-        wp.atomic_add(energy, 0, ke - m * wp.float64(wp.dot(gravity, positions[i])))
+        wp.atomic_add(energy, 0, ke - m * wp.float64(wp.dot(gravity[0], positions[i])))
 
     return mechanical_energy
 

@@ -19,9 +19,12 @@ from . import diagnostics as dg
 
 
 @functools.cache
-def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, leaving: bool = False):
+def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, leaving: bool = False,
+                          moving_meshes: bool = False):
     """``leaving``: the scene has a domain or outlets; a drift that takes a centre out of the domain box
-    or into an outlet box raises status[LEAVING] (the host removes the sphere at the next check)."""
+    or into an outlet box raises status[LEAVING] (the host removes the sphere at the next check).
+    ``moving_meshes``: a mesh wall moves, so the list is rebuilt once a sphere's travel plus the
+    farthest any mesh point can have moved since the last build exceeds skin/2."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     quat = wp.quatd if scalar == wp.float64 else wp.quat
 
@@ -29,7 +32,8 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
     def integrate(
         particle_inv_mass: wp.array(dtype=scalar),  # (N,) 1/kg
         particle_inv_inertia: wp.array(dtype=scalar),  # (N,) 1/(kg m^2)
-        gravity: vec3,  # m/s^2
+        gravity: wp.array(dtype=vec3),  # (1,) m/s^2 (an array: set_gravity changes it between steps)
+        wall_speed: wp.array(dtype=scalar),  # (1,) m/s, the fastest a mesh point moves (moving_meshes)
         kick_dt: scalar,  # s
         drift_dt: scalar,  # s; 0 for a closing half kick
         half_skin_sq: scalar,  # (skin/2)^2 [m^2]: moving further than this triggers a rebuild
@@ -55,7 +59,7 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
             if i == 0 and drift_dt > zero:
                 status[dg.STEP] = status[dg.STEP] + 1
             return
-        a = forces[i] * particle_inv_mass[i] + gravity
+        a = forces[i] * particle_inv_mass[i] + gravity[0]
         v = velocities[i] + kick_dt * a
         velocities[i] = v
         w = angular_velocities[i]
@@ -77,7 +81,12 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
                 orientations[i] = wp.normalize(dq * q)
             forces[i] = vec3(zero, zero, zero)
             torques[i] = vec3(zero, zero, zero)
-            if wp.length_sq(x - position_at_build[i]) > half_skin_sq:
+            if wp.static(moving_meshes):
+                # (the step count may be read before or after thread 0 adds this step: one step more)
+                travel = wall_speed[0] * scalar(status[dg.STEP] + 1 - status[dg.BUILD_STEP]) * drift_dt
+                if (wp.length(x - position_at_build[i]) + travel) * (wp.length(x - position_at_build[i]) + travel) > half_skin_sq:
+                    status[dg.REBUILD] = 1
+            elif wp.length_sq(x - position_at_build[i]) > half_skin_sq:
                 status[dg.REBUILD] = 1
             if wp.static(leaving):
                 gone = bool(False)

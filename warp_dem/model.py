@@ -27,6 +27,8 @@ class Features:
     damping: str  # "restitution" or "viscous"
     rolling: str = ""  # "", "cdt" or "epsd2": rolling resistance, compiled in only when some mu_r > 0
     single_material: bool = False  # one pair-constant row for every contact: no per-pair lookups
+    meshes: bool = False  # the scene has triangle-mesh walls (their own contact pass)
+    moving_walls: bool = False  # some wall moves (or is a belt): wall velocities in the contact velocity
 
     @property
     def rotation(self) -> bool:
@@ -93,12 +95,14 @@ def check_precision(scene: Scene, precision: str, damping: str = "restitution") 
             raise ValueError(f"radii[{k}]={r[k]:g} m with density {rho[k]:g} kg/m^3 gives a {what} of {a[k]:.3g}, not "
                              f"representable in {np_s.name} (largest {top:.3g}, smallest normal "
                              f"{np.finfo(np_s).tiny:.3g}); use precision='float64' or values of ordinary size")
-    walls = [p.material for p in scene.planes]
+    walls = [p.material for p in list(scene.planes) + list(scene.meshes)]
     for ia, a in enumerate(scene.materials):
         for b in list(scene.materials) + walls:
             c = pair_constants(a, b, damping)
             sel = scene.material_index == scene.materials.index(a)
-            reach = float(r[sel].max()) if sel.any() else 0.0
+            if not sel.any():  # a material of walls only: its pairs are checked from the spheres' side
+                continue
+            reach = float(r[sel].max())
             with np.errstate(over="ignore"):
                 force = c.youngs * reach**2  # Hertz force of an overlap ~ R: 4/3 E* sqrt(R*) R*^1.5
             for what, v in (("E*", c.youngs), ("G*", c.shear), ("force scale E* R^2", force)):
@@ -126,7 +130,9 @@ class Model:
         mats = scene.materials
         nm, npl = len(mats), len(scene.planes)
         pairs = [[pair_constants(a, b, damping) for b in mats] for a in mats]
-        walls = [[pair_constants(a, p.material, damping) for p in scene.planes] for a in mats]
+        # walls in their internal order: the planes, then the meshes
+        self.walls = list(scene.planes) + list(scene.meshes)
+        walls = [[pair_constants(a, wall.material, damping) for wall in self.walls] for a in mats]
 
         def pack(c):
             return [c.youngs, c.shear, c.damping, c.static_friction, c.friction, c.rolling_friction]
@@ -134,17 +140,21 @@ class Model:
         self.pairs, self.wall_pairs = pairs, walls
         friction = any(c.static_friction > 0 for row in pairs + walls for c in row)
         rolls = any(c.rolling_friction > 0 for row in pairs + walls for c in row)
+        meshes = bool(scene.meshes)
+        moving = any(wall.motion is not None or any(wall.surface_velocity) for wall in self.walls)
         if specialize:  # compile only the physics the scene uses
             self.features = Features(scalar=scalar, friction=friction, walls=npl > 0, damping=damping,
-                                     rolling=rolling if rolls else "", single_material=nm == 1)
+                                     rolling=rolling if rolls else "", single_material=nm == 1, meshes=meshes,
+                                     moving_walls=moving)
         else:  # the general kernels, for measuring what the specialisation saves
             self.features = Features(scalar=scalar, friction=True, walls=True, damping=damping, rolling=rolling,
-                                     single_material=False)
+                                     single_material=False, meshes=meshes, moving_walls=True)
         self.device = device
         n0 = scene.num_spheres
         self.capacity = max(n0, 1) if capacity is None else int(capacity)  # N: particle slots
         self.num_materials = nm
         self.num_planes = npl
+        self.num_walls = len(self.walls)
         self.scene_materials = list(mats)
 
         inlet_r = [b for inlet in scene.inlets for b in (inlet.radii.lo, inlet.radii.hi)]
@@ -174,12 +184,44 @@ class Model:
         self.particle_material = wp.array(mi, dtype=wp.int32, device=device)  # (N,)
         self.pair_constants = arr(np.array([pack(c) for row in pairs for c in row]).reshape(nm * nm, PAIR_WIDTH), pv)  # (M*M,)
         wall_rows = [pack(c) for row in walls for c in row] or [[0.0] * PAIR_WIDTH]
-        self.wall_constants = arr(np.array(wall_rows).reshape(-1, PAIR_WIDTH), pv)  # (M*P,) or (1,) without walls
+        self.wall_constants = arr(np.array(wall_rows).reshape(-1, PAIR_WIDTH), pv)  # (M*W,) or (1,) without walls
         pts = np.array([p.point for p in scene.planes]).reshape(-1, 3) if npl else np.zeros((1, 3))
         nrm = np.array([p.normal for p in scene.planes]).reshape(-1, 3) if npl else np.zeros((1, 3))
-        self.plane_point = arr(pts, vec3)  # (P,) m
-        self.plane_normal = arr(nrm, vec3)  # (P,) unit
-        self.gravity = vec3(*scene.gravity)  # m/s^2
+        self.plane_point_body = arr(pts, vec3)  # (P,) m, where each plane passes at t = 0 (its body frame)
+        self.plane_normal_body = arr(nrm, vec3)  # (P,) unit
+        self._mesh_arrays(scene, arr, vec3)
+
+    def _mesh_arrays(self, scene: Scene, arr, vec3) -> None:
+        """Every mesh's vertices and triangles in one table, and a float32 wp.Mesh (BVH) per mesh."""
+        v_all, t_all, g_all, w_all, first = [np.zeros((0, 3))], [np.zeros((0, 3), np.int32)], [], [], [0]
+        self._bvh = []  # keep the wp.Mesh objects alive: their ids are in mesh_id
+        base = groups = 0
+        for m, mesh in enumerate(scene.meshes):
+            v_all.append(mesh.vertices)
+            t_all.append(mesh.triangles + base)
+            g_all.append(mesh.groups + groups)
+            w_all.append(np.full(len(mesh.triangles), self.num_planes + m, np.int32))
+            first.append(first[-1] + len(mesh.triangles))
+            base += len(mesh.vertices)
+            groups += int(mesh.groups.max()) + 1
+            self._bvh.append(wp.Mesh(points=wp.array(mesh.vertices.astype(np.float32), dtype=wp.vec3,
+                                                     device=self.device),
+                                     indices=wp.array(mesh.triangles.reshape(-1).astype(np.int32), dtype=wp.int32,
+                                                      device=self.device)))
+        self.mesh_vertices = arr(np.concatenate(v_all) if base else np.zeros((1, 3)), vec3)  # (V,) m, own frames
+        tris = np.concatenate(t_all).astype(np.int32)
+        self.mesh_triangles = wp.array(tris if len(tris) else np.zeros((1, 3), np.int32), dtype=wp.vec3i,
+                                       device=self.device)  # (T,) global vertex indices
+        self.triangle_group = wp.array(np.concatenate(g_all or [np.zeros(1, np.int32)]).astype(np.int32),
+                                       dtype=wp.int32, device=self.device)  # (T,) smooth-surface id
+        self.triangle_wall = wp.array(np.concatenate(w_all or [np.zeros(1, np.int32)]).astype(np.int32),
+                                      dtype=wp.int32, device=self.device)  # (T,) internal wall index
+        self.mesh_first_triangle = wp.array(np.array(first, np.int32), dtype=wp.int32, device=self.device)  # (M+1,)
+        self.mesh_id = wp.array(np.array([b.id for b in self._bvh], dtype=np.uint64), dtype=wp.uint64,
+                                device=self.device)  # (M,)
+        # the farthest any mesh vertex lies from its motion's origin [m]: bounds a moving mesh's travel
+        self.mesh_reach = [float(np.linalg.norm(mesh.vertices - np.asarray(
+            mesh.motion.origin if mesh.motion else (0.0, 0.0, 0.0)), axis=1).max()) for mesh in scene.meshes]
 
     def _particle_arrays(self):
         return (self.particle_radius, self.particle_mass, self.particle_inv_mass, self.particle_inv_inertia,

@@ -37,7 +37,8 @@ class Options:
         the energy detector's allowance, a fraction of the scene's energy scale; use_graph: replay the
         steps from captured graphs; resort_every: re-sort the particles into cell order at the first
         check after this many list builds (None: sort once, when built); capacity: particle slots,
-        allocated once (None: the scene's spheres plus everything its inlets insert, rounded up to 64).
+        allocated once (None: the scene's spheres plus everything its inlets insert, rounded up to 64);
+        max_wall_triangles: mesh triangles within reach + skin of one sphere (slots per sphere).
     """
 
     dt: float | None = None
@@ -57,6 +58,7 @@ class Options:
     use_graph: bool = True
     resort_every: int | None = None
     capacity: int | None = None
+    max_wall_triangles: int = 32
 
     def __post_init__(self):
         name = "Simulation: {}".format  # the options are given to Simulation; messages say so
@@ -79,6 +81,7 @@ class Options:
                 ck.integer(name(field), getattr(self, field), 1, allowed=">= 1, or None")
         ck.real(name("max_overlap"), self.max_overlap, 0.0, 1.0, lo_open=True, allowed="0 < max_overlap <= 1")
         ck.integer(name("check_every"), self.check_every, 1)
+        ck.integer(name("max_wall_triangles"), self.max_wall_triangles, 1)
         ck.real(name("energy_tolerance"), self.energy_tolerance, 0.0, lo_open=True, allowed="> 0")
         if self.accuracy is not None and (self.dt is not None or self.integrator is not None):
             raise ValueError("Simulation: accuracy= picks dt and integrator; give either accuracy or dt/integrator")

@@ -38,6 +38,15 @@ def _frame(sim: Simulation, varying: bool) -> tuple:
     return x + ((sim.ids(), sim.get("radii"), sim.get("material")) if varying else ())
 
 
+def _walls(sim: Simulation) -> dict:
+    """The walls' poses and on/off now, for the writer (none without walls)."""
+    w = sim.walls
+    if not sim.model.num_walls:
+        return {}
+    q, t = w.rotation.numpy().astype(np.float64), w.translation.numpy().astype(np.float64)
+    return {"wall_poses": list(zip(q, t)), "walls_enabled": w.enabled_np.copy()}
+
+
 def frame_plan(dt: float, duration: float, fps: float) -> tuple[int, int]:
     """(steps per frame, frames after the first) for a recording of ``duration`` s at about ``fps``.
 
@@ -107,18 +116,21 @@ def record(sim: Simulation, path, duration: float, fps: float = 60.0, progress: 
     lo, hi = scene.bounds() if scene.num_spheres else (np.full(3, np.inf), np.full(3, -np.inf))
     for inlet in scene.inlets:  # the walls are drawn to cover where the spheres will be
         lo, hi = np.minimum(lo, inlet.lower), np.maximum(hi, inlet.upper)
+    for mesh in scene.meshes:
+        lo, hi = np.minimum(lo, mesh.vertices.min(0)), np.maximum(hi, mesh.vertices.max(0))
+    meshes = [(mesh.vertices, mesh.triangles) for mesh in scene.meshes]
     steps0, time0, wall = sim.steps, sim.time, 0.0
     bar = _Progress(frames) if progress else None
     writer = None
     try:
         with UsdWriter(path, None if varying else sim.get("radii"), planes=planes, fps=1.0 / interval,
-                       bounds=(lo, hi), materials=None if varying else sim.get("material")) as writer:
-            writer.write_frame(*_frame(sim, varying))
+                       bounds=(lo, hi), materials=None if varying else sim.get("material"), meshes=meshes) as writer:
+            writer.write_frame(*_frame(sim, varying), **_walls(sim))
             for k in range(frames):
                 t0 = time.perf_counter()
                 sim.step(steps_per_frame)
                 wall += time.perf_counter() - t0
-                writer.write_frame(*_frame(sim, varying))
+                writer.write_frame(*_frame(sim, varying), **_walls(sim))
                 if bar:
                     bar.update(k + 1, sim.time)
     except KeyboardInterrupt as e:  # the writer's exit has saved every frame written

@@ -27,11 +27,14 @@ def _per_sphere(name: str, value, n: int, width: int | None, default: float | No
 
 @dataclass(frozen=True)
 class Plane:
-    """An infinite rigid wall through ``point`` with unit ``normal`` pointing into the domain."""
+    """An infinite rigid wall through ``point`` with unit ``normal`` pointing into the domain (at t = 0),
+    with an optional prescribed ``motion`` and a belt's ``surface_velocity`` [m/s]."""
 
     point: np.ndarray
     normal: np.ndarray
     material: Material | None
+    motion: object = None
+    surface_velocity: tuple = (0.0, 0.0, 0.0)
 
 
 @dataclass
@@ -46,6 +49,8 @@ class Scene:
     material_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
     materials: list = field(default_factory=list)
     planes: list = field(default_factory=list)
+    meshes: list = field(default_factory=list)  # warp_dem.walls.Mesh, from add_mesh
+    wall_order: list = field(default_factory=list)  # ("plane" | "mesh", index): wall ids in the order added
     inlets: list = field(default_factory=list)  # warp_dem.inlets.Inlet, from add_inlet
     outlets: list = field(default_factory=list)  # (lower (3,), upper (3,)) [m] boxes, from add_outlet
     domain: tuple | None = None  # (lower (3,), upper (3,)) [m], from set_domain
@@ -83,7 +88,17 @@ class Scene:
             if p.material is not None and p.material not in self.materials:
                 raise ValueError(f"Scene: planes[{k}].material must be one of Scene.materials (add_plane adds it)")
         from .inlets import Inlet
+        from .walls import Mesh
 
+        for k, m in enumerate(self.meshes):
+            if not isinstance(m, Mesh):
+                raise TypeError(f"Scene: meshes[{k}]={m!r} must be a warp_dem Mesh (use add_mesh)")
+            if m.material is not None and m.material not in self.materials:
+                raise ValueError(f"Scene: meshes[{k}].material must be one of Scene.materials (add_mesh adds it)")
+        known = [w for w in self.wall_order if (w[0] == "plane" and w[1] < len(self.planes))
+                 or (w[0] == "mesh" and w[1] < len(self.meshes))]
+        self.wall_order = known + [(kind, k) for kind, walls in (("plane", self.planes), ("mesh", self.meshes))
+                                   for k in range(len(walls)) if (kind, k) not in known]
         for k, inlet in enumerate(self.inlets):
             if not isinstance(inlet, Inlet) or max(inlet.materials) >= len(self.materials):
                 raise TypeError(f"Scene: inlets[{k}] must be a warp_dem Inlet made by add_inlet")
@@ -129,15 +144,44 @@ class Scene:
         self.material_index = np.concatenate([self.material_index, np.full(n, mid, dtype=np.int32)])
         return range(start, start + n)
 
-    def add_plane(self, point=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0), material: Material | None = None) -> int:
+    def add_plane(self, point=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0), material: Material | None = None,
+                  motion=None, surface_velocity=None) -> int:
         """Add an infinite wall; ``normal`` points into the domain; ``material=None``: perfectly rigid,
-        with the touching sphere's surface values (restitution, friction). Returns the plane index."""
+        with the touching sphere's surface values (restitution, friction). ``motion``: a
+        ``warp_dem.Motion`` (None: at rest; give ``Motion()`` to move it later with ``sim.set_wall``);
+        ``surface_velocity`` [m/s]: a belt (its component along the normal is ignored). Returns the
+        wall's id (walls, planes and meshes, are numbered in the order added)."""
+        from .walls import motion_or_none
+
         pt = ck.vec3("add_plane: point", point)
         nv = ck.vec3("add_plane: normal", normal, nonzero=True)
         if material is not None:
             self._material_id(material)
-        self.planes.append(Plane(pt, nv / np.linalg.norm(nv), material))
-        return len(self.planes) - 1
+        sv = (0.0, 0.0, 0.0) if surface_velocity is None else tuple(ck.vec3("add_plane: surface_velocity",
+                                                                              surface_velocity).tolist())
+        self.planes.append(Plane(pt, nv / np.linalg.norm(nv), material, motion_or_none("add_plane", motion), sv))
+        self.wall_order.append(("plane", len(self.planes) - 1))
+        return len(self.wall_order) - 1
+
+    def add_mesh(self, vertices, triangles, material: Material | None = None, motion=None, surface_velocity=None,
+                 name: str | None = None) -> int:
+        """Add a rigid triangle-mesh wall: ``vertices`` (V,3) [m], ``triangles`` (T,3) vertex indices
+        (``warp_dem.load_mesh`` reads STL, OBJ and USD files). Contacts are two-sided; a sphere gets one
+        contact per smooth surface (``walls.SMOOTH_ANGLE_DEG``). Vertices are welded and degenerate
+        triangles dropped (with a warning that counts them). ``material``, ``motion`` and
+        ``surface_velocity`` as for ``add_plane``. Returns the wall's id."""
+        from .walls import Mesh, check_mesh, motion_or_none, smooth_groups
+
+        who = f"add_mesh{'' if name is None else f' {name!r}'}"
+        v, t = check_mesh(who, vertices, triangles)
+        if material is not None:
+            self._material_id(material)
+        sv = (0.0, 0.0, 0.0) if surface_velocity is None else tuple(ck.vec3(f"{who}: surface_velocity",
+                                                                              surface_velocity).tolist())
+        self.meshes.append(Mesh(v, t, smooth_groups(v, t), material, motion_or_none(who, motion), sv,
+                                name or f"mesh_{len(self.meshes)}"))
+        self.wall_order.append(("mesh", len(self.meshes) - 1))
+        return len(self.wall_order) - 1
 
     def add_box_fill(self, lower, upper, material: Material, radii=None, count=None, packing_fraction=None,
                      seed: int = 0, velocity=(0.0, 0.0, 0.0), max_tries: int = 1000) -> range:
@@ -228,7 +272,9 @@ class Scene:
                                    velocities=self.velocities[order],
                                    angular_velocities=self.angular_velocities[order],
                                    material_index=self.material_index[order], materials=list(self.materials),
-                                   planes=list(self.planes), inlets=list(self.inlets), outlets=list(self.outlets))
+                                   planes=list(self.planes), meshes=list(self.meshes),
+                                   wall_order=list(self.wall_order), inlets=list(self.inlets),
+                                   outlets=list(self.outlets))
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned box around all spheres [m]."""

@@ -23,6 +23,8 @@ from .integrate import make_integrate_kernel
 from .model import Model, check_precision, sphere_mass_inertia
 from .options import Options
 from .physics.forces import make_force_kernel
+from .physics.meshes import make_mesh_force_kernel
+from .physics.wall_motion import WallState
 from .scene import Scene
 from .state import State
 from .timestep import accuracy_choice, automatic_dt, expected_impact_speed, fall_heights, peak_overlap
@@ -146,7 +148,9 @@ class Simulation:
         most = int(np.ceil(((2.0 * m.radius_max + self.skin + m.radius_min) / shrunk) ** 3))
         _check_capacity(int(max_neighbors), m.capacity,
                         4 + vec_bytes * (int(f.friction) + int(f.rolling_history)), self.device, max(most, 1))
-        self.contacts = Contacts(m, self.skin, max_neighbors, self.dt, float(o.max_overlap))
+        self.walls = WallState(m, scene.gravity, self.dt)  # poses, on/off, gravity, loads: set between steps
+        self.contacts = Contacts(m, self.skin, max_neighbors, self.dt, float(o.max_overlap), o.max_wall_triangles,
+                                 self.walls)
         # the grid covers the spheres, the inlets and the domain (a periodic hash: what leaves it is still found)
         boxes = [b for inlet in design.inlets for b in (inlet.lower, inlet.upper)]
         extent = np.concatenate([design.positions, np.reshape(boxes, (-1, 3)),
@@ -172,7 +176,8 @@ class Simulation:
 
         s = f.scalar
         leaving = scene.domain is not None or bool(scene.outlets)
-        self._integrate = make_integrate_kernel(s, rotation=f.rotation, predict=predicted, leaving=leaving)
+        self._integrate = make_integrate_kernel(s, rotation=f.rotation, predict=predicted, leaving=leaving,
+                                                moving_meshes=f.meshes and f.moving_walls)
         vec3 = f.vec3
         big = float(np.finfo(np_s).max)
         domain = scene.domain if scene.domain is not None else ((-big,) * 3, (big,) * 3)
@@ -181,18 +186,29 @@ class Simulation:
         self._outlets = [wp.array(np.array([o_[k] for o_ in outlets], dtype=np_s), dtype=vec3, device=self.device)
                          for k in (0, 1)]
         self._forces = make_force_kernel(f, predicted)
-        st, c = self.state, self.contacts
+        st, c, wl = self.state, self.contacts, self.walls
+        walls_now = [wl.velocity, wl.spin, wl.origin, wl.surface_velocity, wl.force, wl.torque, wl.work]
         self._force_args = [m.particle_radius, m.particle_mass, m.particle_material, m.pair_constants,
-                            m.num_materials, m.plane_point, m.plane_normal, m.wall_constants, m.num_planes,
+                            m.num_materials, wl.plane_point, wl.plane_normal, m.wall_constants, m.num_planes,
+                            m.num_walls, *walls_now[:4], *walls_now[4:],
                             s(v_ref), s(self.dt), s(self.max_overlap), st.positions, st.velocities,
                             st.angular_velocities, st.velocities_predicted, st.angular_velocities_predicted,
                             c.neighbor_count, c.neighbor_partner, c.capacity,
                             c.contact_history, c.wall_history, c.contact_rolling, c.wall_rolling, c.wall_touching,
                             st.forces, st.torques, self.status]
+        self._mesh_forces = make_mesh_force_kernel(f, predicted) if f.meshes else None
+        self._mesh_args = [m.particle_radius, m.particle_mass, m.particle_material, m.mesh_vertices, m.mesh_triangles,
+                           m.triangle_group, m.triangle_wall, m.wall_constants, m.num_walls, s(v_ref), s(self.dt),
+                           s(self.max_overlap), c.MESH_CONTACTS, c.triangle_capacity, wl.rotation, wl.translation,
+                           wl.velocity, wl.spin, wl.origin, wl.surface_velocity, wl.enabled, st.positions,
+                           st.velocities, st.angular_velocities, st.velocities_predicted,
+                           st.angular_velocities_predicted, c.candidate_count, c.candidate_triangle, c.mesh_key,
+                           c.mesh_history, c.mesh_rolling, st.forces, st.torques, wl.force, wl.torque, wl.work,
+                           self.status]
         half_skin_sq = s((0.5 * self.skin) ** 2)
 
         def integrate_args(kick, drift):
-            return [m.particle_inv_mass, m.particle_inv_inertia, m.gravity, s(kick), s(drift), half_skin_sq,
+            return [m.particle_inv_mass, m.particle_inv_inertia, wl.gravity, wl.speed, s(kick), s(drift), half_skin_sq,
                     s(0.5 * self.dt), c.position_at_build, st.forces, st.torques, st.positions, st.velocities,
                     st.angular_velocities, st.orientations, st.velocities_predicted,
                     st.angular_velocities_predicted, *self._domain, *self._outlets, self.status]
@@ -207,6 +223,7 @@ class Simulation:
             wp.copy(st.velocities_predicted, st.velocities)
             wp.copy(st.angular_velocities_predicted, st.angular_velocities)
         # initial neighbour list and forces at t = 0
+        self.walls.launch(self.status, dg.STEP)
         self.contacts.rebuild(st.positions, st.velocities, self.status)
         self._launch_forces()
         self._check(initial=True)
@@ -227,6 +244,8 @@ class Simulation:
     # --- the algorithm -------------------------------------------------------------------------
     def _launch_forces(self):
         wp.launch(self._forces, dim=self.model.capacity, inputs=self._force_args, device=self.device)
+        if self._mesh_forces is not None:
+            wp.launch(self._mesh_forces, dim=self.model.capacity, inputs=self._mesh_args, device=self.device)
 
     def _rebuild(self):
         self.contacts.rebuild(self.state.positions, self.state.velocities, self.status)
@@ -236,6 +255,7 @@ class Simulation:
 
     def _substep(self, integrate_args):
         self._integrate_pass(integrate_args)
+        self.walls.launch(self.status, dg.STEP)  # where the walls are at the new time
         wp.capture_if(self.status, on_true=self._rebuild)  # status[0] = REBUILD, set on the device
         self._launch_forces()
 
@@ -296,6 +316,10 @@ class Simulation:
             self.steps += k
             self.time = self.steps * self.dt
             self._check(block=k)
+            if self.model.num_walls:  # the loads of this block, then the block sums restart
+                self._wall_loads = self.walls.take_loads(k)
+                self.walls.force[self.model.num_walls:].zero_()
+                self.walls.torque[self.model.num_walls:].zero_()
             if pop.exchange(self):  # particles left or entered: the energy bound restarts from here
                 self._energy_bound, self._energy_scale = self._energy_budget()
             if self.resort_every and self.rebuilds - self._sorted_at >= self.resort_every:
@@ -330,7 +354,7 @@ class Simulation:
                 raise ValueError(dg.initial_overlaps(x, self.model.radius_np[:a], pairs, planes, self.order,
                                                      self.max_overlap))
         dg.check(status, self.contacts.capacity, self.dt, self.rayleigh_time, self.max_overlap, self.order,
-                 self._peak_overlap, self._on_course)
+                 self._peak_overlap, self._on_course, self.contacts.triangle_capacity)
         if not initial:
             self._check_energy(block)
 
@@ -345,7 +369,7 @@ class Simulation:
         m, st = self.model, self.state
         self._energy.zero_()
         wp.launch(self._energy_kernel, dim=m.capacity, device=self.device,
-                  inputs=[m.particle_mass, m.particle_inv_inertia, m.gravity, st.positions, st.velocities,
+                  inputs=[m.particle_mass, m.particle_inv_inertia, self.walls.gravity, st.positions, st.velocities,
                           st.angular_velocities, self.status], outputs=[self._energy])
         return float(self._energy.numpy()[0])
 
@@ -358,7 +382,10 @@ class Simulation:
         youngs = np.array([[p.youngs for p in row] for row in m.pairs])[mi[i], mi[j]]
         wall_youngs = (np.array([[p.youngs for p in row] for row in m.wall_pairs]).reshape(m.num_materials, -1)[mi]
                        if m.num_planes else np.zeros((a, 0)))
-        planes = [(p.point, p.normal) for p in self.scene.planes]
+        wl = self.walls
+        planes = [(p, n) for p, n in zip(wl.plane_point.numpy()[:m.num_planes].astype(np.float64),
+                                         wl.plane_normal.numpy()[:m.num_planes].astype(np.float64))]
+        wall_youngs = wall_youngs[:, :m.num_planes]  # (the meshes' elastic energy is not counted)
         return dg.elastic_energy(x, m.radius_np[:a], np.stack([i, j], 1), youngs, planes, wall_youngs)
 
     def _energy_budget(self) -> tuple[float, float]:
@@ -369,8 +396,10 @@ class Simulation:
         x = self.state.positions.numpy()[:a].astype(np.float64)
         w0 = self.elastic_energy()
         e0 = self.mechanical_energy()
-        g = np.linalg.norm(sc.gravity)
-        fall = float(np.sum(m.mass_np[:a] * g * fall_heights(x, sc.gravity, sc.planes)))
+        self.walls.work.zero_()  # the work moving walls do from here on is added to the bound
+        gravity = self.walls.gravity.numpy()[0].astype(np.float64)
+        g = np.linalg.norm(gravity)
+        fall = float(np.sum(m.mass_np[:a] * g * fall_heights(x, gravity, sc.planes, sc.meshes)))
         # potential energy noise of positions rounded to the precision, far from the origin
         eps = np.finfo(np.float64 if m.features.scalar == wp.float64 else np.float32).eps
         size = (np.abs(x).max() if a else 0.0) + m.radius_max
@@ -386,14 +415,69 @@ class Simulation:
 
     def _check_energy(self, block: int) -> None:
         e = self.mechanical_energy()
-        gain = (e - self._energy_bound) / self._energy_scale
+        work = float(self.walls.work.numpy()[0]) if self.model.features.moving_walls else 0.0
+        gain = (e - self._energy_bound - work) / self._energy_scale
         if gain > self.energy_tolerance:
             v = np.linalg.norm(self.state.velocities.numpy()[:self.population.active], axis=1)
+            fastest = int(self.order[int(np.argmax(v))])
             raise dg.SimulationError(
                 f"energy runaway: kinetic + gravitational energy exceeds its initial bound by {gain:.3g} of the "
                 f"scene's energy scale ({self._energy_scale:.3g} J) within steps {self.steps - block}-"
-                f"{self.steps}; fastest particle {self.order[int(np.argmax(v))]} at {v.max():.3g} m/s; likely cause: dt="
-                f"{self.dt:.3g} s is too large (dt/t_R = {self.dt / self.rayleigh_time:.3g}); lower dt")
+                f"{self.steps}; fastest particle {fastest} at {v.max():.3g} m/s; likely cause: dt="
+                f"{self.dt:.3g} s is too large (dt/t_R = {self.dt / self.rayleigh_time:.3g}); lower dt",
+                None, [fastest], ["energy"])
+
+    # --- walls and gravity between steps ----------------------------------------------------------
+    def _wall_index(self, who: str, wall) -> int:
+        order = self.scene.wall_order
+        k = ck.integer(f"{who}: wall", wall, 0, len(order) - 1) if order else None
+        if k is None:
+            raise ValueError(f"{who}: the scene has no walls")
+        kind, index = order[k]
+        return index if kind == "plane" else self.model.num_planes + index
+
+    def set_wall(self, wall: int, enabled: bool | None = None, motion=None) -> None:
+        """Switch wall ``wall`` (its id from add_plane / add_mesh) on or off, or give it a new ``Motion``
+        that starts from where it is now (its origin in world coordinates now), between steps, without
+        rebuilding or re-capturing anything. A wall that is off touches nothing (its springs end). Motion
+        needs a scene built with a moving wall (some wall given ``motion=``, ``Motion()`` at rest
+        will do): the kernels of a scene with walls at rest are compiled without wall velocities."""
+        from .walls import Motion
+
+        k = self._wall_index("set_wall", wall)
+        if enabled is not None:
+            self.walls.set_enabled(k, ck.flag("set_wall: enabled", enabled))
+        if motion is not None:
+            if not isinstance(motion, Motion):
+                raise TypeError(f"set_wall: motion={motion!r} must be a warp_dem.Motion")
+            if not self.model.features.moving_walls:
+                raise ValueError("set_wall: motion= needs a scene built with a moving wall; give the wall "
+                                 "motion=wd.Motion() (at rest) when adding it, to move it later")
+            self.walls.set_motion(k, motion, self.time)
+        self._energy_bound, self._energy_scale = self._energy_budget()
+
+    def set_gravity(self, gravity) -> None:
+        """Change gravity [m/s^2] between steps (the captured steps read it from the device)."""
+        g = ck.vec3("set_gravity: gravity", gravity)
+        self.walls.gravity.assign(np.asarray([g], dtype=self.walls.gravity.numpy().dtype))
+        self._energy_bound, self._energy_scale = self._energy_budget()
+
+    def wall_loads(self) -> list[dict]:
+        """Per wall id: ``force`` [N] and ``torque`` [N m, about the wall's motion origin (the coordinate
+        origin for a wall without motion)] exerted on the wall by the spheres in the last force pass,
+        and ``mean_force``, ``mean_torque`` over the last checked block of ``steps`` steps."""
+        loads = getattr(self, "_wall_loads", None)
+        m = self.model
+        now_f = self.walls.force.numpy()[:m.num_walls].astype(np.float64)
+        now_t = self.walls.torque.numpy()[:m.num_walls].astype(np.float64)
+        out = []
+        for kind, index in self.scene.wall_order:
+            k = index if kind == "plane" else m.num_planes + index
+            out.append({"kind": kind, "force": now_f[k], "torque": now_t[k],
+                        "mean_force": loads["mean_force"][k] if loads else now_f[k],
+                        "mean_torque": loads["mean_torque"][k] if loads else now_t[k],
+                        "steps": loads["steps"] if loads else 0})
+        return out
 
     # --- particles by id ------------------------------------------------------------------------
     SETTABLE = ("positions", "velocities", "angular_velocities")

@@ -22,9 +22,9 @@ def hertz_time(m_eff, r_eff, youngs_eff, speed):
     return HERTZ_CONSTANT * (m_eff**2 / (r_eff * youngs_eff**2 * speed)) ** 0.2
 
 
-def fall_heights(positions: np.ndarray, gravity, planes) -> np.ndarray:
+def fall_heights(positions: np.ndarray, gravity, planes, meshes=()) -> np.ndarray:
     """How far each sphere at ``positions`` (N,3) [m] can fall along ``gravity``: down to the lowest
-    sphere or floor plane [m]."""
+    sphere, floor plane or mesh vertex [m]."""
     g = np.asarray(gravity, dtype=np.float64)
     gn = np.linalg.norm(g)
     if gn == 0 or len(positions) == 0:
@@ -35,15 +35,35 @@ def fall_heights(positions: np.ndarray, gravity, planes) -> np.ndarray:
     for p in planes:
         if np.dot(p.normal, down) < -1e-12:  # a floor facing up against gravity
             lowest = max(lowest, float(p.point @ down))
+    for mesh in meshes:
+        lowest = max(lowest, float((mesh.vertices @ down).max()))
     return np.clip(lowest - depth, 0.0, None)
+
+
+def wall_speed(scene: Scene) -> float:
+    """The fastest any wall surface moves [m/s]: |v| + |omega| x (farthest mesh vertex from the origin),
+    plus a belt's surface speed (a plane's rotation is bounded by the scene's size)."""
+    best = 0.0
+    size = float(np.abs(scene.positions).max()) if scene.num_spheres else 0.0
+    for wall in list(scene.planes) + list(scene.meshes):
+        m = wall.motion
+        reach = size
+        if hasattr(wall, "vertices"):
+            reach = float(np.linalg.norm(wall.vertices - np.asarray(m.origin if m else (0, 0, 0)), axis=1).max())
+        spin = float(np.linalg.norm(m.angular_velocity)) if m else 0.0
+        best = max(best, (float(np.linalg.norm(m.linear_velocity)) if m else 0.0) + spin * reach
+                   + float(np.linalg.norm(wall.surface_velocity)))
+    return best
 
 
 def expected_impact_speed(scene: Scene) -> float:
     """Fastest normal impact a scene can produce [m/s]: the largest initial surface speed plus the
-    speed gained by falling through the scene's height along gravity (down to its lowest plane)."""
+    speed gained by falling through the scene's height along gravity (down to its lowest plane or mesh
+    vertex), plus the fastest moving wall (``wall_speed``)."""
     surface = np.linalg.norm(scene.velocities, axis=1) + scene.radii * np.linalg.norm(scene.angular_velocities, axis=1)
-    fall = np.sqrt(2.0 * np.linalg.norm(scene.gravity) * fall_heights(scene.positions, scene.gravity, scene.planes).max())
-    return float(surface.max() + fall)
+    fall = np.sqrt(2.0 * np.linalg.norm(scene.gravity)
+                   * fall_heights(scene.positions, scene.gravity, scene.planes, scene.meshes).max())
+    return float(surface.max() + fall + wall_speed(scene))
 
 
 def hertz_peak_overlap(m_eff, r_eff, youngs_eff, speed):

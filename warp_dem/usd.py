@@ -125,7 +125,7 @@ def _check_array(name, a, shape):
     a = np.asarray(a, dtype=np.float64)
     if a.shape != shape:
         raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
-    bad = ~np.isfinite(a.reshape(shape[0], -1)).all(axis=1)
+    bad = ~np.isfinite(a.reshape(shape[0], -1 if shape[0] else 1)).all(axis=1)
     if bad.any():
         raise ValueError(f"{name}: non-finite value at instance {int(np.argmax(bad))}")
     return a
@@ -140,6 +140,27 @@ def _check_radii(radii, allow_empty=False):
         i = int(np.argmax(bad))
         raise ValueError(f"radii: must be finite and > 0, radii[{i}] = {radii[i]}")
     return radii
+
+
+def _clip_polygon(poly: np.ndarray, planes) -> np.ndarray:
+    """The part of the convex polygon ``poly`` (K,3) in front of every (point, unit normal) of ``planes``
+    (Sutherland-Hodgman); a plane parallel to the polygon's own is skipped."""
+    n0 = np.cross(poly[1] - poly[0], poly[2] - poly[0])
+    for p, n in planes:
+        if np.linalg.norm(np.cross(n, n0)) < 1e-9 * np.linalg.norm(n0):
+            continue
+        d = (poly - p) @ n
+        out = []
+        for i in range(len(poly)):
+            a, b, da, db = poly[i], poly[(i + 1) % len(poly)], d[i], d[(i + 1) % len(poly)]
+            if da >= 0:
+                out.append(a)
+            if (da >= 0) != (db >= 0):
+                out.append(a + (b - a) * (da / (da - db)))
+        poly = np.array(out).reshape(-1, 3)
+        if len(poly) < 3:
+            break
+    return poly
 
 
 def _wall_quad(point, normal, center, side):
@@ -167,7 +188,8 @@ class UsdWriter:
     up_axis: "Z" or "Y", stage metadata only (coordinates are written as given).
     """
 
-    def __init__(self, path, radii, planes=(), fps=60.0, save_every=10, bounds=None, up_axis="Z", materials=None):
+    def __init__(self, path, radii, planes=(), fps=60.0, save_every=10, bounds=None, up_axis="Z", materials=None,
+                 meshes=()):
         self._path = writable_file("path", path, SUFFIXES)
         self._varying = radii is None
         radii = np.ones(1) if self._varying else _check_radii(radii)
@@ -207,6 +229,7 @@ class UsdWriter:
                        pi.CreateVelocitiesAttr(), pi.CreateAngularVelocitiesAttr(),
                        pi.CreateExtentAttr())
         self._define_walls(planes, bounds)
+        self._define_meshes(meshes)
 
     def _set_who(self, t, ids, radii, materials):
         n = len(radii)
@@ -228,7 +251,36 @@ class UsdWriter:
             if p.is_file():
                 p.unlink(missing_ok=True)
 
+    def _define_meshes(self, meshes):
+        """Mesh walls (vertices (V,3) m, triangles (T,3)) as UsdGeom.Mesh prims; their pose per frame."""
+        for k, (v, t) in enumerate(meshes):
+            v = np.asarray(v, dtype=np.float32)
+            t = np.asarray(t, dtype=np.int32)
+            mesh = UsdGeom.Mesh.Define(self._stage, f"/World/Walls/Mesh_{k}")
+            mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(v))
+            mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.full(len(t), 3, np.int32)))
+            mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(t.reshape(-1)))
+            mesh.CreateExtentAttr(UsdGeom.Mesh.ComputeExtent(Vt.Vec3fArray.FromNumpy(v)))
+            mesh.CreateDoubleSidedAttr(True)
+            mesh.CreateDisplayColorAttr([(0.55, 0.55, 0.6)])
+            self._walls.append(mesh)
+
+    def _write_wall_poses(self, t, poses, enabled):
+        """Each wall's pose (rotation (x, y, z, w), translation [m]) and visibility at time code t."""
+        for k, prim in enumerate(self._walls):
+            q, tr = poses[k]
+            xf = UsdGeom.Xformable(prim)
+            ops = xf.GetOrderedXformOps()
+            if not ops:
+                ops = [xf.AddTranslateOp(UsdGeom.XformOp.PrecisionDouble),
+                       xf.AddOrientOp(UsdGeom.XformOp.PrecisionDouble)]
+            ops[0].Set(Gf.Vec3d(*map(float, tr)), t)
+            ops[1].Set(Gf.Quatd(float(q[3]), Gf.Vec3d(float(q[0]), float(q[1]), float(q[2]))), t)
+            on = True if enabled is None else bool(enabled[k])
+            prim.CreateVisibilityAttr().Set(UsdGeom.Tokens.inherited if on else UsdGeom.Tokens.invisible, t)
+
     def _define_walls(self, planes, bounds):
+        self._walls = []  # planes, then meshes: the prims that wall_poses move
         if bounds is None:
             center, side = None, 1.0
         else:
@@ -242,14 +294,20 @@ class UsdWriter:
                 raise ValueError(f"planes[{k}]: expected (point (3,), normal (3,)), finite")
             if np.linalg.norm(n) == 0:
                 raise ValueError(f"planes[{k}]: normal is zero")
-            pts = _wall_quad(p, n, p if center is None else center, side).astype(np.float32)
+            quad = _wall_quad(p, n, p if center is None else center, side)
+            # cut to the region in front of every other plane: a box's walls are drawn as the box's faces
+            others = [(np.asarray(q, dtype=np.float64), np.asarray(m, dtype=np.float64) / np.linalg.norm(m))
+                      for j, (q, m) in enumerate(planes) if j != k]
+            cut = _clip_polygon(quad, others)
+            pts = (cut if len(cut) >= 3 else quad).astype(np.float32)
             mesh = UsdGeom.Mesh.Define(self._stage, f"/World/Walls/Wall_{k}")
             mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(pts))
-            mesh.CreateFaceVertexCountsAttr([4])
-            mesh.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+            mesh.CreateFaceVertexCountsAttr([len(pts)])
+            mesh.CreateFaceVertexIndicesAttr(list(range(len(pts))))
             mesh.CreateExtentAttr(UsdGeom.Mesh.ComputeExtent(Vt.Vec3fArray.FromNumpy(pts)))
             mesh.CreateDoubleSidedAttr(True)
             mesh.CreateDisplayColorAttr([(0.5, 0.6, 0.8)])
+            self._walls.append(mesh)
 
     @property
     def frames(self):
@@ -257,13 +315,15 @@ class UsdWriter:
         return self._frames
 
     def write_frame(self, positions, orientations, velocities, angular_velocities, ids=None, radii=None,
-                    materials=None):
+                    materials=None, wall_poses=None, walls_enabled=None):
         """Author one frame and return its index (= time code).
 
         positions (N,3) m; orientations (N,4) quaternions (x, y, z, w) as wp.quat;
         velocities (N,3) m/s; angular_velocities (N,3) rad/s (stored in deg/s per the schema). For a
         writer made with radii=None: the frame's ``ids`` (N,), ``radii`` (N,) m and ``materials`` (N,)
-        too (N may change from frame to frame, and may be 0).
+        too (N may change from frame to frame, and may be 0). ``wall_poses``: for moving walls, each
+        wall's (rotation (x, y, z, w), translation (3,) m) at this frame, planes then meshes, with
+        ``walls_enabled`` (switched-off walls are invisible at that frame).
         """
         if self._closed:
             raise RuntimeError("write_frame: writer is closed")
@@ -288,6 +348,8 @@ class UsdWriter:
         try:
             if self._varying:
                 self._set_who(t, ids, radii, materials)
+            if wall_poses is not None:
+                self._write_wall_poses(t, wall_poses, walls_enabled)
             pos.Set(Vt.Vec3fArray.FromNumpy(x.astype(np.float32)), t)
             ori.Set(Vt.QuathArray.FromNumpy(q.astype(np.float16)), t)  # same xyzw layout
             vel.Set(Vt.Vec3fArray.FromNumpy(v.astype(np.float32)), t)

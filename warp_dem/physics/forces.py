@@ -13,20 +13,21 @@ from .. import diagnostics as dg
 from ..model import Features
 from .hertz_mindlin import make_pair_law
 from .rolling import make_rolling_law
-from .walls import make_plane_law
+from .walls import make_plane_law, make_wall_load
 
 
 @functools.cache
 def make_force_kernel(features: Features, predicted: bool = False):
     """``predicted``: the dashpots see the predicted full-step velocities ("verlet_predicted")."""
     scalar, vec3, pvec = features.scalar, features.vec3, features.pair_vec
-    friction, walls = features.friction, features.walls
+    friction, walls, moving = features.friction, features.walls, features.moving_walls
     single = features.single_material
     pair_law = make_pair_law(scalar, friction, features.damping, damper_velocity=True)
     plane_law = make_plane_law(scalar, friction, features.damping, damper_velocity=True)
     rolling = bool(features.rolling)
     spring = features.rolling_history  # the rolling model keeps a spring per contact (epsd2)
     rolling_law = make_rolling_law(scalar, features.rolling or "cdt")
+    add_wall_load = make_wall_load(scalar, moving)
 
     @wp.kernel(module="unique")
     def contact_forces(
@@ -37,8 +38,16 @@ def make_force_kernel(features: Features, predicted: bool = False):
         num_materials: int,
         plane_point: wp.array(dtype=vec3),  # (P,) m
         plane_normal: wp.array(dtype=vec3),  # (P,) unit
-        wall_constants: wp.array(dtype=pvec),  # (M*P,)
+        wall_constants: wp.array(dtype=pvec),  # (M*W,) per material and wall (planes first)
         num_planes: int,
+        num_walls: int,
+        wall_velocity: wp.array(dtype=vec3),  # (W,) m/s of each wall's origin now (moving walls)
+        wall_spin: wp.array(dtype=vec3),  # (W,) rad/s
+        wall_origin: wp.array(dtype=vec3),  # (W,) m
+        wall_surface_velocity: wp.array(dtype=vec3),  # (W,) m/s, a belt's
+        wall_force: wp.array(dtype=wp.vec3d),  # (2W,) N on each wall: this pass [0, W), block sum [W, 2W)
+        wall_torque: wp.array(dtype=wp.vec3d),  # (2W,) N m about the wall's origin
+        wall_work: wp.array(dtype=wp.float64),  # (1,) J done on the spheres by moving walls
         v_ref: scalar,  # m/s, reference speed of the viscous damping form
         dt: scalar,  # s
         max_overlap: scalar,  # allowed overlap / smaller radius before the run is stopped
@@ -163,12 +172,22 @@ def make_force_kernel(features: Features, predicted: bool = False):
                     continue
                 if p < 32:
                     now = now | (1 << p)
-                cw = wall_constants[particle_material[i] * num_planes + p]
+                cw = wall_constants[particle_material[i] * num_walls + p]
                 xw_old = xi_zero
                 if wp.static(friction):
                     xw_old = wall_history[h]
-                overlap, n, f_n, f_t, xi = plane_law(x, ri, mi, v, w, v_d, w_d, plane_point[p], plane_normal[p],
-                                                     xw_old, cw[0], cw[1], cw[2], cw[3], cw[4], v_ref, dt)
+                # the wall's velocity at the contact point: v + omega x (c - origin), and a belt's along it
+                c_p = x - (wp.dot(x - plane_point[p], plane_normal[p])) * plane_normal[p]  # contact point
+                v_wall = xi_zero
+                w_wall = xi_zero
+                if wp.static(moving):
+                    sv = wall_surface_velocity[p]
+                    w_wall = wall_spin[p]
+                    v_wall = (wall_velocity[p] + wp.cross(w_wall, c_p - wall_origin[p]) + sv
+                              - wp.dot(sv, plane_normal[p]) * plane_normal[p])
+                overlap, n, f_n, f_t, xi = plane_law(x, ri, mi, v - v_wall, w, v_d - v_wall, w_d, plane_point[p],
+                                                     plane_normal[p], xw_old, cw[0], cw[1], cw[2], cw[3], cw[4],
+                                                     v_ref, dt)
                 if wp.static(friction):
                     wall_history[h] = xi
                 if overlap > ri:
@@ -177,17 +196,22 @@ def make_force_kernel(features: Features, predicted: bool = False):
                 elif overlap > max_overlap * ri:
                     wp.atomic_max(status, dg.OVERLAP_PARTICLE, i + 1)
                     wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
-                f_i = f_i + f_t - f_n * n
+                fw = f_t - f_n * n
+                f_i = f_i + fw
                 if wp.static(friction):
                     t_i = t_i + ri * wp.cross(n, f_t)
+                m_w = xi_zero
                 if wp.static(rolling):
                     mw_old = xi_zero
                     if wp.static(spring):
                         mw_old = wall_rolling[h]
-                    m_r, m_hist = rolling_law(n, overlap, w, mw_old, ri, cw[1], f_n, cw[5], dt)
+                    m_w, m_hist = rolling_law(n, overlap, w - w_wall, mw_old, ri, cw[1], f_n, cw[5], dt)
                     if wp.static(spring):
                         wall_rolling[h] = m_hist
-                    t_i = t_i + m_r
+                    t_i = t_i + m_w
+                # the reaction on the plane: -fw at c, and the rolling couple; torque about its origin
+                add_wall_load(wall_force, wall_torque, wall_work, p, num_walls, fw, c_p - wall_origin[p], m_w, v_wall,
+                              w_wall, dt)
         if wp.static(walls and (friction or spring)):
             if now != was:
                 wall_touching[i] = now

@@ -1,0 +1,243 @@
+"""Where each wall is now: prescribed rigid motion evaluated on the device once per step.
+
+A wall's motion holds from a reference pose (rotation q0, translation t0, at time t_ref, where the
+last ``set_wall`` left it): with tau = clip(t, max(start, t_ref), stop) - max(start, t_ref) and the
+rotation R(tau) by |omega| tau about omega,
+
+    x_world = R(tau) (q0 x_body + t0 - origin) + origin + v tau,
+
+so the origin travels with the wall. Its velocity at a point c is v + omega x (c - origin - v tau) while
+start <= t <= stop, zero outside. Planes are stored by a point and a normal in their body frame; the
+pose kernel writes them in world coordinates for the force pass (which then reads them as before).
+"""
+
+import functools
+
+import numpy as np
+import warp as wp
+
+
+@functools.cache
+def make_pose_kernel(scalar):
+    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
+    quat = wp.quatd if scalar == wp.float64 else wp.quat
+
+    @wp.kernel(module="unique")
+    def wall_pose(
+        # Motion (W,): from set_wall
+        linear_velocity: wp.array(dtype=vec3),  # m/s
+        angular_velocity: wp.array(dtype=vec3),  # rad/s
+        origin_at_ref: wp.array(dtype=vec3),  # m, the rotation's origin at t_ref
+        rotation_at_ref: wp.array(dtype=quat),  # body -> world at t_ref
+        translation_at_ref: wp.array(dtype=vec3),  # m
+        times: wp.array(dtype=wp.vec3d),  # (t_ref, start, stop) s
+        enabled: wp.array(dtype=wp.int32),
+        plane_point_body: wp.array(dtype=vec3),  # (P,) m
+        plane_normal_body: wp.array(dtype=vec3),  # (P,)
+        num_planes: int,
+        step: wp.array(dtype=wp.int32),  # the status word; [STEP] steps taken
+        step_slot: int,
+        dt: wp.float64,  # s
+        # Out (W,):
+        rotation: wp.array(dtype=quat),
+        translation: wp.array(dtype=vec3),
+        velocity: wp.array(dtype=vec3),  # m/s of the origin now (0 outside [start, stop])
+        spin: wp.array(dtype=vec3),  # rad/s now
+        origin: wp.array(dtype=vec3),  # m, the rotation's origin now
+        plane_point: wp.array(dtype=vec3),  # (P,) m, world
+        plane_normal: wp.array(dtype=vec3),  # (P,)
+        force: wp.array(dtype=wp.vec3d),  # (2W,) N: this step's part [0, W) starts from zero
+        torque: wp.array(dtype=wp.vec3d),  # (2W,) N m
+    ):
+        k = wp.tid()
+        force[k] = wp.vec3d(0.0, 0.0, 0.0)
+        torque[k] = wp.vec3d(0.0, 0.0, 0.0)
+        t = wp.float64(step[step_slot]) * dt
+        tt = times[k]
+        begin = wp.max(tt[0], tt[1])
+        tau = wp.max(wp.min(t, tt[2]) - begin, wp.float64(0.0))
+        v = linear_velocity[k]
+        om = angular_velocity[k]
+        angle = wp.length(om) * scalar(tau)
+        r = quat(scalar(0.0), scalar(0.0), scalar(0.0), scalar(1.0))
+        if angle > scalar(0.0):
+            r = wp.quat_from_axis_angle(wp.normalize(om), angle)
+        o = origin_at_ref[k] + v * scalar(tau)
+        q = r * rotation_at_ref[k]
+        tr = wp.quat_rotate(r, translation_at_ref[k] - origin_at_ref[k]) + o
+        rotation[k] = q
+        translation[k] = tr
+        origin[k] = o
+        zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
+        if t >= begin and t <= tt[2]:
+            velocity[k] = v
+            spin[k] = om
+        else:
+            velocity[k] = zero
+            spin[k] = zero
+        if k < num_planes:
+            nrm = wp.quat_rotate(q, plane_normal_body[k])
+            pt = wp.quat_rotate(q, plane_point_body[k]) + tr
+            if enabled[k] == 0:  # switched off: so far behind the sphere that nothing touches it
+                pt = pt - scalar(1e30) * nrm
+            plane_point[k] = pt
+            plane_normal[k] = nrm
+
+    return wall_pose
+
+
+def quat_rotate_np(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate v (3,) by the unit quaternion q (x, y, z, w), in float64 on the host."""
+    u, s = q[:3], q[3]
+    return v + 2.0 * np.cross(u, np.cross(u, v) + s * v)
+
+
+def quat_mul_np(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a * b for quaternions (x, y, z, w)."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
+
+
+def pose_at(motion_row: dict, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rotation q, translation, origin) of a wall at time ``t`` on the host, as ``wall_pose`` computes it
+    (in float64): for ``set_wall``, which restarts a wall's motion from where it is."""
+    m = motion_row
+    begin = max(m["t_ref"], m["start"])
+    tau = max(min(t, m["stop"]) - begin, 0.0)
+    om = np.asarray(m["angular_velocity"], dtype=np.float64)
+    angle = float(np.linalg.norm(om)) * tau
+    r = np.array([0.0, 0.0, 0.0, 1.0])
+    if angle > 0:
+        axis = om / np.linalg.norm(om)
+        r = np.r_[axis * np.sin(0.5 * angle), np.cos(0.5 * angle)]
+    o = np.asarray(m["origin"], dtype=np.float64) + np.asarray(m["linear_velocity"]) * tau
+    q = quat_mul_np(r, np.asarray(m["rotation"], dtype=np.float64))
+    tr = quat_rotate_np(r, np.asarray(m["translation"], dtype=np.float64) - np.asarray(m["origin"])) + o
+    return q, tr, o
+
+
+class WallState:
+    """The walls as they are now, and gravity: what ``sim.set_wall`` and ``sim.set_gravity`` change
+    between steps, held in device arrays so that the captured steps read the new values (no re-capture).
+
+    Per wall (internal order: planes, then meshes; W of them): the motion since the last change, the
+    pose and velocities now (written by ``wall_pose`` each step when a wall can move), on/off, a belt's
+    surface velocity, and the loads: force [N] and torque [N m about the wall's origin] on the wall in the
+    last force pass ([0, W)) and summed over the current check block ([W, 2W)); the work [J] moving walls
+    have done on the spheres.
+    """
+
+    def __init__(self, model, gravity, dt: float):
+        f, dev = model.features, model.device
+        np_s = np.float64 if f.scalar == wp.float64 else np.float32
+        self.model, self.dt = model, float(dt)
+        w = max(model.num_walls, 1)
+        self.rows = []
+        for wall in model.walls:
+            m = wall.motion
+            self.rows.append(dict(linear_velocity=list(m.linear_velocity) if m else [0.0] * 3,
+                                  angular_velocity=list(m.angular_velocity) if m else [0.0] * 3,
+                                  origin=list(m.origin) if m else [0.0] * 3, rotation=[0.0, 0.0, 0.0, 1.0],
+                                  translation=[0.0] * 3, t_ref=0.0, start=m.start if m else 0.0,
+                                  stop=m.stop if m else float("inf")))
+        self.enabled_np = np.ones(w, dtype=np.int32)
+
+        def arr(values, dtype, width=3):
+            a = np.asarray(values, dtype=np_s).reshape(-1, width) if len(values) else np.zeros((1, width), np_s)
+            return wp.array(a, dtype=dtype, device=dev)
+
+        vec3, quat = f.vec3, f.quat
+        self.linear_velocity = arr([r["linear_velocity"] for r in self.rows], vec3)  # (W,) m/s
+        self.angular_velocity = arr([r["angular_velocity"] for r in self.rows], vec3)  # (W,) rad/s
+        self.origin_at_ref = arr([r["origin"] for r in self.rows], vec3)  # (W,) m
+        self.rotation_at_ref = arr([r["rotation"] for r in self.rows], quat, 4)  # (W,)
+        self.translation_at_ref = arr([r["translation"] for r in self.rows], vec3)  # (W,) m
+        self.times = wp.array(np.array([[r["t_ref"], r["start"], r["stop"]] for r in self.rows] or [[0, 0, 0]],
+                                       dtype=np.float64), dtype=wp.vec3d, device=dev)  # (W,) s
+        self.enabled = wp.array(self.enabled_np, dtype=wp.int32, device=dev)  # (W,) 1 on, 0 off
+        self.surface_velocity = arr([wall.surface_velocity for wall in model.walls], vec3)  # (W,) m/s
+        # now, written by wall_pose (at rest: the body frame is the world frame)
+        self.rotation = arr([[0.0, 0.0, 0.0, 1.0]] * w, quat, 4)  # (W,)
+        self.translation = arr([[0.0] * 3] * w, vec3)  # (W,) m
+        self.velocity = arr([[0.0] * 3] * w, vec3)  # (W,) m/s
+        self.spin = arr([[0.0] * 3] * w, vec3)  # (W,) rad/s
+        self.origin = arr([r["origin"] for r in self.rows] or [[0.0] * 3], vec3)  # (W,) m
+        self.plane_point = wp.clone(model.plane_point_body)  # (P,) m, world
+        self.plane_normal = wp.clone(model.plane_normal_body)  # (P,)
+        self.force = wp.zeros(2 * w, dtype=wp.vec3d, device=dev)  # (2W,) N
+        self.torque = wp.zeros(2 * w, dtype=wp.vec3d, device=dev)  # (2W,) N m
+        self.work = wp.zeros(1, dtype=wp.float64, device=dev)  # (1,) J
+        self.gravity = wp.array(np.asarray([gravity], dtype=np_s), dtype=vec3, device=dev)  # (1,) m/s^2
+        self.speed = wp.zeros(1, dtype=f.scalar, device=dev)  # (1,) m/s, the fastest a mesh point can move
+        self._kernel = make_pose_kernel(f.scalar) if model.num_walls else None
+        self._update_speed()
+
+    def _update_speed(self) -> None:
+        """A bound on the speed of any mesh point: |v| + |omega| x (farthest vertex from the origin)."""
+        m = self.model
+        best = 0.0
+        for k, reach in enumerate(m.mesh_reach):
+            row = self.rows[m.num_planes + k]
+            offset = np.linalg.norm(np.asarray(row["origin"]) - np.asarray(row["translation"]))
+            best = max(best, float(np.linalg.norm(row["linear_velocity"]))
+                       + float(np.linalg.norm(row["angular_velocity"])) * (reach + offset))
+        self.speed.assign(np.array([best]))
+
+    def launch(self, status, step_slot: int) -> None:
+        """Write the walls' poses, velocities and on/off for the force pass of this step, and zero this
+        step's loads (one launch per step in a scene with walls)."""
+        if self._kernel is None:
+            return
+        m = self.model
+        wp.launch(self._kernel, dim=max(m.num_walls, 1), device=m.device,
+                  inputs=[self.linear_velocity, self.angular_velocity, self.origin_at_ref, self.rotation_at_ref,
+                          self.translation_at_ref, self.times, self.enabled, m.plane_point_body, m.plane_normal_body,
+                          m.num_planes, status, step_slot, wp.float64(self.dt)],
+                  outputs=[self.rotation, self.translation, self.velocity, self.spin, self.origin, self.plane_point,
+                           self.plane_normal, self.force, self.torque])
+
+    def set_motion(self, k: int, motion, t: float) -> None:
+        """Wall k (internal index) follows ``motion`` from where it is at time ``t``."""
+        row = self.rows[k]
+        q, tr, _ = pose_at(row, t)
+        self.rows[k] = dict(linear_velocity=list(motion.linear_velocity), angular_velocity=list(motion.angular_velocity),
+                            origin=list(motion.origin), rotation=q.tolist(), translation=tr.tolist(), t_ref=float(t),
+                            start=motion.start, stop=motion.stop)
+        self._write_rows()
+
+    def _write_rows(self) -> None:
+        for name, key, width in (("linear_velocity", "linear_velocity", 3), ("angular_velocity", "angular_velocity", 3),
+                                 ("origin_at_ref", "origin", 3), ("rotation_at_ref", "rotation", 4),
+                                 ("translation_at_ref", "translation", 3)):
+            a = getattr(self, name)
+            a.assign(np.asarray([r[key] for r in self.rows], dtype=a.numpy().dtype).reshape(-1, width))
+        self.times.assign(np.array([[r["t_ref"], r["start"], r["stop"]] for r in self.rows], dtype=np.float64))
+        self._update_speed()
+
+    def set_enabled(self, k: int, on: bool) -> None:
+        self.enabled_np[k] = int(on)
+        self.enabled.assign(self.enabled_np)
+
+    def take_loads(self, steps: int) -> dict:
+        """The loads of the last force pass and the mean over the last ``steps`` passes; the block sums restart."""
+        w = self.model.num_walls
+        f, t = self.force.numpy().astype(np.float64), self.torque.numpy().astype(np.float64)
+        out = {"force": f[:w].copy(), "torque": t[:w].copy(), "mean_force": f[w:2 * w] / max(steps, 1),
+               "mean_torque": t[w:2 * w] / max(steps, 1), "steps": steps}
+        return out
+
+    def state(self) -> dict:
+        """What a checkpoint needs to put the walls back: motion rows, on/off, gravity, work done."""
+        return dict(rows=self.rows, enabled=self.enabled_np.tolist(), gravity=self.gravity.numpy()[0].tolist(),
+                    work=float(self.work.numpy()[0]))
+
+    def restore(self, d: dict) -> None:
+        self.rows = [dict(r) for r in d["rows"]]
+        if self.rows:
+            self._write_rows()
+        self.enabled_np[:] = d["enabled"]
+        self.enabled.assign(self.enabled_np)
+        self.gravity.assign(np.asarray([d["gravity"]], dtype=self.gravity.numpy().dtype))
+        self.work.assign(np.array([d["work"]]))
