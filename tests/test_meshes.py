@@ -233,3 +233,80 @@ def test_bad_meshes_are_named():
         wd.Scene().add_mesh(v, np.r_[t, [[0, 1, 1]]])
     with pytest.raises(TypeError, match=r"motion"):
         wd.Scene().add_mesh(v, t, motion=(1, 0, 0))
+
+
+@pytest.mark.filterwarnings("ignore:inlet 0")
+def test_inlet_places_nothing_into_a_mesh():
+    from warp_dem.walls import distance_to_triangles
+
+    v, t = wd.load_mesh(__import__("pathlib").Path(__file__).parents[1] / "assets" / "hopper.stl")
+    s = wd.Scene()
+    s.add_mesh(v, t)
+    s.add_inlet((-0.02, -0.02, 0.04), (0.02, 0.02, 0.06), 0.002, MAT, rate=1e5, count=100)  # cuts the walls
+    sim = wd.Simulation(s, check_every=100)
+    sim.step(100)
+    x, r = sim.get("positions"), sim.get("radii")
+    assert len(x) > 20
+    gaps = [distance_to_triangles(p, v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]).min() - rk for p, rk in zip(x, r)]
+    assert min(gaps) >= 0.0
+
+
+def test_distance_to_triangles_matches_brute_force():
+    rng = np.random.default_rng(3)
+    from warp_dem.walls import distance_to_triangles
+
+    tri = rng.normal(size=(50, 3, 3))
+    for p in rng.normal(size=(20, 3)) * 2:
+        d = distance_to_triangles(p, tri[:, 0], tri[:, 1], tri[:, 2])
+        # brute force: the nearest of many barycentric samples, never nearer than the exact distance
+        w = rng.dirichlet((1, 1, 1), 20000)
+        for k in range(0, 50, 7):
+            samples = w @ tri[k]
+            brute = np.linalg.norm(samples - p, axis=1).min()
+            assert d[k] <= brute + 1e-12 and brute - d[k] < 0.05
+
+
+RESUME = """
+import sys
+import numpy as np
+import warp_dem as wd
+sim = wd.Simulation.load(sys.argv[1])
+sim.step(int(sys.argv[2]))
+np.savez(sys.argv[3], ids=sim.ids(), x=sim.get("positions"), v=sim.get("velocities"), w=sim.get("angular_velocities"),
+         loads=sim.wall_loads()[0]["mean_force"])
+"""
+
+
+@pytest.mark.filterwarnings("ignore:inlet 0")
+def test_a_run_with_a_moving_mesh_resumes_bit_for_bit(tmp_path):
+    import subprocess
+    import sys
+
+    def scene():
+        s = wd.Scene()
+        s.add_mesh(*grid_floor(n=4, half=0.02), motion=wd.Motion(linear_velocity=(0.05, 0.0, 0.0),
+                                                                  angular_velocity=(0.0, 0.0, 2.0)))
+        s.add_plane((0, 0, -0.01), (0, 0, 1), surface_velocity=(0.0, 0.1, 0.0))
+        s.add_inlet((-0.01, -0.01, 0.01), (0.01, 0.01, 0.02), 0.0015, MAT, rate=5000, count=60)
+        return s
+
+    steps = 3000
+    whole = wd.Simulation(scene(), check_every=100)
+    whole.step(2 * steps)
+    first = wd.Simulation(scene(), check_every=100)
+    first.step(steps)
+    first.set_wall(0, motion=wd.Motion(linear_velocity=(-0.05, 0.0, 0.0)))  # changed mid-run...
+    whole2 = wd.Simulation(scene(), check_every=100)
+    whole2.step(steps)
+    whole2.set_wall(0, motion=wd.Motion(linear_velocity=(-0.05, 0.0, 0.0)))
+    whole2.step(steps)
+    first.save(tmp_path / "c.npz")  # ...and saved with its new motion
+    out = tmp_path / "end.npz"
+    subprocess.run([sys.executable, "-c", RESUME, str(tmp_path / "c.npz"), str(steps), str(out)], check=True,
+                   timeout=300, capture_output=True)
+    with np.load(out) as end:
+        np.testing.assert_array_equal(end["ids"], whole2.ids())
+        for key, name in (("x", "positions"), ("v", "velocities"), ("w", "angular_velocities")):
+            np.testing.assert_array_equal(end[key], whole2.get(name))
+        np.testing.assert_array_equal(end["loads"], whole2.wall_loads()[0]["mean_force"])
+    assert not np.array_equal(whole.get("positions")[:5], whole2.get("positions")[:5])  # the change mattered

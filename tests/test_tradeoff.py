@@ -114,7 +114,7 @@ def test_outputs_without_matplotlib(quick, tmp_path):
 
 
 def test_failure_kinds_from_messages():
-    cases = {"particle 3 has a non-finite position or velocity at step 9; likely cause": "non-finite",
+    cases = {"particle 3 has a non-finite position, velocity or spin at step 9; likely cause": "non-finite",
              "particle 3 overlaps a neighbour by more than 0.25 of the smaller radius at step 2": "overlap",
              "particle 1 passed through a wall at step 4; likely cause": "wall",
              "energy runaway: kinetic + gravitational energy exceeds its initial bound": "energy runaway",

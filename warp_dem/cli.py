@@ -210,9 +210,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--skin", type=_real("skin", lo=0.0), default=None,
                    help="neighbour-list skin [m]; 0 rebuilds the list every step [0.4 x radius]")
     b.add_argument("--no-graph", action="store_true", help="launch kernels one by one instead of a captured graph")
-    b.add_argument("--scene", choices=["pour", "gas", "cluster"], default="pour",
+    b.add_argument("--scene", choices=["pour", "gas", "cluster", "drum"], default="pour",
                    help="pour: the benchmark; gas: elastic frictionless spheres in a closed box, no gravity; "
-                        "cluster: frictional spheres colliding, no walls, no gravity [pour]")
+                        "cluster: frictional spheres colliding, no walls, no gravity; drum: the pour's spheres "
+                        "in a rotating mesh drum [pour]")
     b.add_argument("--general", action="store_true",
                    help="compile the general kernels instead of the ones specialised to the scene")
     b.set_defaults(func=_bench, saved=_nothing_saved)

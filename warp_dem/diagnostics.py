@@ -14,7 +14,7 @@ REBUILD = 0  # 1: some particle moved more than skin/2, the neighbour list must 
 REBUILDS = 1  # number of neighbour-list builds so far
 OVERFLOW_COUNT = 2  # largest candidate count seen beyond the capacity
 OVERFLOW_PARTICLE = 3  # 1 + a particle whose slots overflowed
-NONFINITE_PARTICLE = 4  # 1 + a particle whose position or velocity is NaN or infinite
+NONFINITE_PARTICLE = 4  # 1 + a particle whose position, velocity or spin is NaN or infinite
 OVERLAP_PARTICLE = 5  # 1 + a particle whose overlap exceeds the allowed fraction of its radius
 WALL_PARTICLE = 6  # 1 + a particle whose centre went through a wall
 ERROR_STEP = 7  # step counter when the first error was recorded (NO_STEP while none)
@@ -91,7 +91,7 @@ def check(status: np.ndarray, capacity: int, dt: float, rayleigh_time: float, ma
     if status[NONFINITE_PARTICLE]:
         causes.append("non-finite")
         ids.append(who(NONFINITE_PARTICLE))
-        found.append(f"particle {ids[-1]} has a non-finite position or velocity")
+        found.append(f"particle {ids[-1]} has a non-finite position, velocity or spin")
     if status[OVERFLOW_COUNT] > capacity:
         p = who(OVERFLOW_PARTICLE)
         then = f"; the pairs it missed can explain what followed: {'; '.join(found)}" if found else ""

@@ -114,16 +114,17 @@ class InletFeed:
         self.rng = np.random.default_rng(inlet.seed)
         self.reported = False
 
-    def batch(self, t: float, others_x: np.ndarray, others_r: np.ndarray, planes) -> tuple:
+    def batch(self, t: float, others_x: np.ndarray, others_r: np.ndarray, planes, triangles=None) -> tuple:
         """The spheres to insert at time ``t`` [s]: (positions (n,3) [m], radii (n,), material indices (n,),
-        velocities (n,3) [m/s]); n may be 0. ``others_x``, ``others_r``: the active spheres."""
+        velocities (n,3) [m/s]); n may be 0. ``others_x``, ``others_r``: the active spheres; ``planes``
+        and mesh ``triangles``: the walls that are on, where they are now."""
         inlet = self.inlet
         want = inlet.due(t) - self.inserted
         if want <= 0:
             return None
         r = np.sort(inlet.radii.sample(want, self.rng))[::-1]
         lo, hi = np.asarray(inlet.lower), np.asarray(inlet.upper)
-        x = random_placement(lo, hi, r, others_x, others_r, planes, self.rng, TRIES)
+        x = random_placement(lo, hi, r, others_x, others_r, planes, self.rng, TRIES, triangles)
         n = len(x)
         if n < want and not self.reported:
             self.reported = True

@@ -100,7 +100,7 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
                         gone = True
                 if gone:
                     status[dg.LEAVING] = 1
-            if not (wp.isfinite(x) and wp.isfinite(v)):
+            if not (wp.isfinite(x) and wp.isfinite(v) and wp.isfinite(w)):
                 wp.atomic_max(status, dg.NONFINITE_PARTICLE, i + 1)
                 wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
             if i == 0:

@@ -125,6 +125,30 @@ def insert(sim, positions, radii, material_index, velocities, who: str) -> None:
     _status(sim, ACTIVE=pop.active, REBUILD=1)
 
 
+def walls_now(sim):
+    """The walls that are on, where they are now: planes as (point, normal) records, and the corners
+    (a, b, c) of every mesh triangle [m] (None without meshes), for placing new spheres."""
+    from types import SimpleNamespace
+
+    from .physics.wall_motion import quat_rotate_np
+
+    m, w = sim.model, sim.walls
+    on = w.enabled_np
+    points, normals = w.plane_point.numpy().astype(np.float64), w.plane_normal.numpy().astype(np.float64)
+    planes = [SimpleNamespace(point=points[k], normal=normals[k]) for k in range(m.num_planes) if on[k]]
+    q, t = w.rotation.numpy().astype(np.float64), w.translation.numpy().astype(np.float64)
+    tris = []
+    for j, mesh in enumerate(sim.scene.meshes):
+        k = m.num_planes + j
+        if on[k]:
+            v = np.array([quat_rotate_np(q[k], p) for p in mesh.vertices]) + t[k]
+            tris.append(v[mesh.triangles])
+    if not tris:
+        return planes, None
+    tri = np.concatenate(tris)
+    return planes, (tri[:, 0], tri[:, 1], tri[:, 2])
+
+
 def exchange(sim) -> bool:
     """At a check: remove the particles that left, then insert what each inlet has due. Returns whether
     anything changed."""
@@ -137,13 +161,15 @@ def exchange(sim) -> bool:
             changed = True
         else:  # a centre on the boundary that the host, in float64 of the same values, sees inside
             _status(sim, LEAVING=0)
-    planes = sim.scene.planes
+    planes, triangles = None, None
     for feed in pop.feeds:
         if feed.inlet.due(sim.time) <= feed.inserted:
             continue
         a = pop.active
         x = sim.state.positions.numpy()[:a].astype(np.float64)
-        batch = feed.batch(sim.time, x, sim.model.radius_np[:a], planes)
+        if planes is None:
+            planes, triangles = walls_now(sim)
+        batch = feed.batch(sim.time, x, sim.model.radius_np[:a], planes, triangles)
         if batch is not None and len(batch[1]):
             insert(sim, *batch, who=f"inlet {feed.index}")
             changed = True

@@ -9,6 +9,7 @@ import numpy as np
 
 from . import checks as ck
 from .materials import Material
+from .walls import distance_to_triangles
 
 
 def _per_sphere(name: str, value, n: int, width: int | None, default: float | None = None) -> np.ndarray:
@@ -219,7 +220,7 @@ class Scene:
                 r = np.concatenate([r, spec.sample(max(16, int(target / spec.mean_volume() - len(r)) + 1), rng)])
             r = r[: int(np.searchsorted(np.cumsum(4.0 / 3.0 * np.pi * r**3), target)) + 1]
         r = np.sort(r)[::-1]  # largest first: the small ones fill the gaps
-        x = random_placement(lo, hi, r, self.positions, self.radii, self.planes, rng, tries)
+        x = random_placement(lo, hi, r, self.positions, self.radii, self.planes, rng, tries, _triangles(self.meshes))
         if len(x) < len(r):
             raise ValueError(f"add_box_fill: placed {len(x)} of {len(r)} spheres, then {tries} random tries found "
                              "no free place for the next: the box is too full for random placement (it slows above "
@@ -284,10 +285,20 @@ class Scene:
         return (self.positions - r).min(0), (self.positions + r).max(0)
 
 
-def random_placement(lo, hi, r, others_x, others_r, planes, rng, tries: int) -> np.ndarray:
+def _triangles(meshes):
+    """The corners (a, b, c), each (T,3) [m], of every triangle of ``meshes`` at rest (their t = 0 pose)."""
+    t = [m.vertices[m.triangles] for m in meshes]
+    if not t:
+        return None
+    tri = np.concatenate(t)
+    return tri[:, 0], tri[:, 1], tri[:, 2]
+
+
+def random_placement(lo, hi, r, others_x, others_r, planes, rng, tries: int, triangles=None) -> np.ndarray:
     """Centres for spheres of radii ``r`` [m], in order, drawn uniformly in [lo + r, hi - r] until one
     overlaps nothing placed before it, no sphere (others_x, others_r) and no plane (centre at least r in
-    front). A hash of cells of the largest diameter finds the neighbours to test. Stops at the first
+    front) and no mesh triangle (``triangles``: (a, b, c) corner arrays (T,3) [m], where the meshes are
+    now). A hash of cells of the largest diameter finds the neighbours to test. Stops at the first
     sphere that ``tries`` draws cannot place: returns the centres of those placed, (k, 3), k <= len(r)."""
     cell = 2.0 * max(float(r.max()), float(others_r.max()) if len(others_r) else 0.0)
     near = (others_x + others_r[:, None] > lo - cell).all(1) & (others_x - others_r[:, None] < hi + cell).all(1)
@@ -316,6 +327,8 @@ def random_placement(lo, hi, r, others_x, others_r, planes, rng, tries: int) -> 
         for _ in range(tries):
             c = rng.uniform(lo + radius, hi - radius)
             if len(normals) and (normals @ c - offset_along < radius).any():
+                continue
+            if triangles is not None and len(triangles[0]) and (distance_to_triangles(c, *triangles) < radius).any():
                 continue
             h = key(c)
             idx = [j for a, b, e in offsets for j in grid.get((h[0] + a, h[1] + b, h[2] + e), ())]

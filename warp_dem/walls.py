@@ -213,3 +213,27 @@ def _read_usd_meshes(p: Path, name: str, prim_path):
     if not tris:
         raise ValueError(f"load_mesh: path={name!r}: its meshes have no faces of three or more vertices")
     return np.concatenate(verts), np.array(tris, dtype=np.int64)
+
+
+def distance_to_triangles(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Distance [m] from point ``p`` (3,) to each triangle (a, b, c) (T,3 each), in float64 on the host
+    (Ericson's closest-point regions, as ``physics.meshes.closest_point_triangle``): for placing spheres."""
+    ab, ac, ap = b - a, c - a, p - a
+    d1, d2 = np.sum(ab * ap, 1), np.sum(ac * ap, 1)
+    bp, cp = p - b, p - c
+    d3, d4 = np.sum(ab * bp, 1), np.sum(ac * bp, 1)
+    d5, d6 = np.sum(ab * cp, 1), np.sum(ac * cp, 1)
+    va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        denom = 1.0 / (va + vb + vc)
+        q = a + ab * (vb * denom)[:, None] + ac * (vc * denom)[:, None]  # inside the face
+        rules = [  # later rules win: the same order of tests as the device function, reversed
+            ((va <= 0) & (d4 - d3 >= 0) & (d5 - d6 >= 0), b + ((d4 - d3) / ((d4 - d3) + (d5 - d6)))[:, None] * (c - b)),
+            ((vb <= 0) & (d2 >= 0) & (d6 <= 0), a + (d2 / (d2 - d6))[:, None] * ac),
+            ((d6 >= 0) & (d5 <= d6), c),
+            ((vc <= 0) & (d1 >= 0) & (d3 <= 0), a + (d1 / (d1 - d3))[:, None] * ab),
+            ((d3 >= 0) & (d4 <= d3), b),
+            ((d1 <= 0) & (d2 <= 0), a)]
+        for mask, point in rules:
+            q = np.where(mask[:, None], point, q)
+    return np.linalg.norm(q - p, axis=1)

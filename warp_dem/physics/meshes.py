@@ -294,6 +294,7 @@ def make_mesh_force_kernel(features, predicted: bool = False):
                 xi_old = mesh_history[h]
             ov, n, f_n, f_t, xi = plane_law(x, ri, mi, v - v_wall, w, v_d - v_wall, w_d, c, nrm, xi_old, cw[0],
                                             cw[1], cw[2], cw[3], cw[4], v_ref, dt)
+            ov = wp.max(ov, zero)  # (R - dot(d, d/|d|) may round below R - |d| > 0)
             if wp.static(friction):
                 mesh_history[h] = xi
             if overlap > ri:

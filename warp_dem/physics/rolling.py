@@ -51,7 +51,8 @@ def make_rolling_law(scalar=wp.float32, model: str = "epsd2"):
                 m = m * (old_len / m_len)
             else:
                 m = vec3(zero, zero, zero)
-            k_r = scalar(8.0) * shear * wp.sqrt(r_eff * overlap) * r_eff * r_eff
+            # (an overlap rounded to just below zero, as a contact begins or ends, gives no stiffness, not NaN)
+            k_r = scalar(8.0) * shear * wp.sqrt(wp.max(r_eff * overlap, zero)) * r_eff * r_eff
             m = m - k_r * dt * w_r
             m_len = wp.length(m)
             if m_len > cap and m_len > zero:

@@ -49,16 +49,26 @@ def pour_scene(nx: int, ny: int, nz: int, material: Material = POUR_MATERIAL) ->
 
 
 GAS_MATERIAL = Material(density=2500.0, youngs_modulus=5.0e6, poisson_ratio=0.3, restitution=1.0, friction=0.0)
-BENCH_SCENES = ("pour", "gas", "cluster")
+BENCH_SCENES = ("pour", "gas", "cluster", "drum")
 
 
 def benchmark_scene(name: str, nx: int, ny: int, nz: int) -> Scene:
     """The pour, or a variant that needs less physics (for measuring what specialisation saves):
     "gas": elastic frictionless spheres (no tangential history, no spin) with random velocities
     (sigma 0.1 m/s, seed 12345) in a closed box, no gravity; "cluster": the pour's frictional spheres
-    with no walls and no gravity, all moving towards the lattice centre at 0.1 m/s."""
+    with no walls and no gravity, all moving towards the lattice centre at 0.1 m/s; "drum": the pour's
+    spheres and material (with rolling resistance 0.05) in a rotating drum (a 64-sided mesh shell, length
+    20 mm, radius sized for a loose fill of a third of it, 3 rad/s), end plates at rest."""
     if name == "pour":
         return pour_scene(nx, ny, nz)
+    if name == "drum":
+        from ..scenes.equipment import drum_scene
+
+        n = nx * ny * nz
+        radius = max(math.sqrt(n * 4.0 / 3.0 * math.pi * POUR_RADIUS**3 / (0.2 * 1.96 * 0.02)), 0.01)
+        mat = Material(density=2500.0, youngs_modulus=5.0e6, poisson_ratio=0.3, restitution=0.5, friction=0.5,
+                       rolling_friction=0.05)
+        return drum_scene(spheres=n, radius=radius, length=0.02, sphere_radius=POUR_RADIUS, material=mat)
     if name not in BENCH_SCENES:
         raise ValueError(f"scene={name!r}; allowed: {BENCH_SCENES}")
     base = pour_scene(nx, ny, nz)
