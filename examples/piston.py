@@ -12,41 +12,7 @@ import argparse
 
 import numpy as np
 
-import warp_dem as wd
-
-BEADS = wd.Material(density=2500.0, youngs_modulus=5e6, poisson_ratio=0.3, restitution=0.5, friction=0.4)
-HALF = 0.006
-
-
-def run(spheres=400, speed=0.02, travel=0.007, gap=0.005, settle=0.2, rest=0.1):
-    s = wd.Scene()
-    floor = s.add_plane((0, 0, 0), (0, 0, 1), material=BEADS)
-    for point, normal in [((-HALF, 0, 0), (1, 0, 0)), ((HALF, 0, 0), (-1, 0, 0)), ((0, -HALF, 0), (0, 1, 0)),
-                          ((0, HALF, 0), (0, -1, 0))]:
-        s.add_plane(point, normal, material=BEADS)
-    height = spheres * 4.19e-9 / (0.2 * (2 * HALF) ** 2)
-    s.add_box_fill((-HALF, -HALF, 0.0), (HALF, HALF, height), BEADS, radii=1e-3, count=spheres, seed=5)
-    piston = s.add_plane((0, 0, 2 * height), (0, 0, -1), material=BEADS, motion=wd.Motion())  # parked high
-    sim = wd.Simulation(s, check_every=100)
-    sim.step(int(settle / sim.dt) // 100 * 100)
-    top = float((sim.get("positions")[:, 2] + sim.get("radii")).max())
-    start = top + gap
-    # move the piston down to start, then press at speed for `travel`
-    sim.set_wall(piston, motion=wd.Motion(linear_velocity=(0.0, 0.0, -1.0), start=sim.time,
-                                          stop=sim.time + (2 * height - start)))
-    sim.step(int((2 * height - start) / sim.dt) // 100 * 100 + 100)
-    t0 = sim.time
-    sim.set_wall(piston, motion=wd.Motion(linear_velocity=(0.0, 0.0, -speed), start=t0, stop=t0 + travel / speed))
-    displacement, force = [], []
-    for _ in range(int((travel / speed + rest) / sim.dt) // 100):
-        sim.step(100)
-        displacement.append(min(sim.time - t0, travel / speed) * speed)
-        force.append(sim.wall_loads()[piston]["mean_force"][2])
-    loads = sim.wall_loads()
-    weight = float(np.sum(sim.model.mass_np[:sim.num_active])) * 9.81
-    balance = (-loads[floor]["mean_force"][2], weight + loads[piston]["mean_force"][2],
-               sum(-load["mean_force"][2] for load in loads[1:5]))
-    return np.array(displacement), np.array(force), weight, balance
+from warp_dem.scenes.equipment import piston_press as run
 
 
 def main(argv=None):

@@ -14,31 +14,11 @@ import numpy as np
 
 import warp_dem as wd
 from warp_dem.record import record
-from warp_dem.scenes.equipment import plate_with_hole
-
-BEADS = wd.Material(density=2500.0, youngs_modulus=5e6, poisson_ratio=0.3, restitution=0.5, friction=0.5,
-                    rolling_friction=0.05)
-HALF = 0.02  # m, half the silo's side
-
-
-def scene(spheres=3000, orifice=0.012, radius=1e-3, seed=3):
-    s = wd.Scene()
-    s.add_mesh(*plate_with_hole(HALF, orifice), material=BEADS, name="floor")
-    h = 0.5 * orifice
-    gate = s.add_mesh(np.array([[-h, -h, 0.0], [h, -h, 0.0], [h, h, 0.0], [-h, h, 0.0]]), [[0, 1, 2], [0, 2, 3]],
-                      material=BEADS, name="gate")
-    for point, normal in [((-HALF, 0, 0), (1, 0, 0)), ((HALF, 0, 0), (-1, 0, 0)), ((0, -HALF, 0), (0, 1, 0)),
-                          ((0, HALF, 0), (0, -1, 0))]:
-        s.add_plane(point, normal, material=BEADS)
-    height = spheres * 4.19 * radius**3 / (0.2 * (2 * HALF) ** 2)  # a loose fill at packing fraction 0.2
-    s.add_box_fill((-HALF, -HALF, 0.0), (HALF, HALF, height), BEADS, radii=radius, count=spheres, seed=seed)
-    s.set_domain((-2 * HALF, -2 * HALF, -0.05), (2 * HALF, 2 * HALF, height + 0.05))
-    s.add_outlet((-2 * HALF, -2 * HALF, -0.05), (2 * HALF, 2 * HALF, -0.03))
-    return s, gate
+from warp_dem.scenes.equipment import silo_scene
 
 
 def run(spheres=3000, orifice=0.012, settle=0.3, discharge=0.5, out=None):
-    s, gate = scene(spheres, orifice)
+    s, gate = silo_scene(spheres=spheres, orifice=orifice)
     sim = wd.Simulation(s, check_every=250)
     sim.step(int(settle / sim.dt) // 250 * 250)
     sim.set_wall(gate, enabled=False)

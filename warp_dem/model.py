@@ -11,10 +11,6 @@ import warp as wp
 from .materials import pair_constants
 from .scene import Scene
 
-#: per-pair constants packed as one vector: E* [Pa], G* [Pa], damping [-], mu_s, mu_k, mu_r
-PAIR_WIDTH = 6
-pair_vec_f = wp.types.vector(PAIR_WIDTH, wp.float32)
-pair_vec_d = wp.types.vector(PAIR_WIDTH, wp.float64)
 
 
 @dataclass(frozen=True)
@@ -48,8 +44,11 @@ class Features:
         return wp.quatd if self.scalar == wp.float64 else wp.quat
 
     @property
-    def pair_vec(self):
-        return pair_vec_d if self.scalar == wp.float64 else pair_vec_f
+    def pair_constants(self):
+        """The ``PairConstants`` struct of this precision (physics/constants.py)."""
+        from .physics.constants import pair_constants_struct
+
+        return pair_constants_struct(self.scalar)
 
 
 def sphere_mass_inertia(scene: Scene, radii=None, material_index=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -134,9 +133,6 @@ class Model:
         self.walls = list(scene.planes) + list(scene.meshes)
         walls = [[pair_constants(a, wall.material, damping) for wall in self.walls] for a in mats]
 
-        def pack(c):
-            return [c.youngs, c.shear, c.damping, c.static_friction, c.friction, c.rolling_friction]
-
         self.pairs, self.wall_pairs = pairs, walls
         friction = any(c.static_friction > 0 for row in pairs + walls for c in row)
         rolls = any(c.rolling_friction > 0 for row in pairs + walls for c in row)
@@ -170,11 +166,11 @@ class Model:
         mi[:n0] = scene.material_index
         _, mass, inertia = sphere_mass_inertia(scene, r, mi)
         self.mass_np, self.radius_np, self.material_np = mass, r, mi
-        vec3, pv = self.features.vec3, self.features.pair_vec
+        vec3 = self.features.vec3
         self._np_scalar = np_scalar
 
         def arr(a, dtype):
-            return wp.array(np.asarray(a, dtype=np_scalar if dtype in (scalar, vec3, pv) else None),
+            return wp.array(np.asarray(a, dtype=np_scalar if dtype in (scalar, vec3) else None),
                             dtype=dtype, device=device)
 
         self.particle_radius = arr(r, scalar)  # (N,) m
@@ -182,9 +178,13 @@ class Model:
         self.particle_inv_mass = arr(1.0 / mass, scalar)  # (N,) 1/kg
         self.particle_inv_inertia = arr(1.0 / inertia, scalar)  # (N,) 1/(kg m^2)
         self.particle_material = wp.array(mi, dtype=wp.int32, device=device)  # (N,)
-        self.pair_constants = arr(np.array([pack(c) for row in pairs for c in row]).reshape(nm * nm, PAIR_WIDTH), pv)  # (M*M,)
-        wall_rows = [pack(c) for row in walls for c in row] or [[0.0] * PAIR_WIDTH]
-        self.wall_constants = arr(np.array(wall_rows).reshape(-1, PAIR_WIDTH), pv)  # (M*W,) or (1,) without walls
+        from .materials import pair_constants as constants_of
+        from .physics.constants import pair_constants_array
+
+        # (M*M,) PairConstants of sphere materials a, b at a*M + b; (M*W,) of material a and wall w at a*W + w
+        self.pair_constants = pair_constants_array([c for row in pairs for c in row], scalar, device)
+        wall_rows = [c for row in walls for c in row] or [constants_of(mats[0], None, damping)]
+        self.wall_constants = pair_constants_array(wall_rows, scalar, device)
         pts = np.array([p.point for p in scene.planes]).reshape(-1, 3) if npl else np.zeros((1, 3))
         nrm = np.array([p.normal for p in scene.planes]).reshape(-1, 3) if npl else np.zeros((1, 3))
         self.plane_point_body = arr(pts, vec3)  # (P,) m, where each plane passes at t = 0 (its body frame)

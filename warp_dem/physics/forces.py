@@ -11,19 +11,21 @@ import warp as wp
 
 from .. import diagnostics as dg
 from ..model import Features
-from .hertz_mindlin import make_pair_law
+from .constants import contact_geometry_struct
+from .hertz_mindlin import make_contact_law
 from .rolling import make_rolling_law
-from .walls import make_plane_law, make_wall_load
+from .walls import make_wall_geometry, make_wall_load
 
 
 @functools.cache
 def make_force_kernel(features: Features, predicted: bool = False):
     """``predicted``: the dashpots see the predicted full-step velocities ("verlet_predicted")."""
-    scalar, vec3, pvec = features.scalar, features.vec3, features.pair_vec
+    scalar, vec3, pvec = features.scalar, features.vec3, features.pair_constants
     friction, walls, moving = features.friction, features.walls, features.moving_walls
     single = features.single_material
-    pair_law = make_pair_law(scalar, friction, features.damping, damper_velocity=True)
-    plane_law = make_plane_law(scalar, friction, features.damping, damper_velocity=True)
+    contact_law = make_contact_law(scalar, friction, features.damping)
+    wall_geometry = make_wall_geometry(scalar)
+    geometry = contact_geometry_struct(scalar)
     rolling = bool(features.rolling)
     spring = features.rolling_history  # the rolling model keeps a spring per contact (epsd2)
     rolling_law = make_rolling_law(scalar, features.rolling or "cdt")
@@ -34,7 +36,7 @@ def make_force_kernel(features: Features, predicted: bool = False):
         particle_radius: wp.array(dtype=scalar),  # (N,) m
         particle_mass: wp.array(dtype=scalar),  # (N,) kg
         particle_material: wp.array(dtype=wp.int32),  # (N,)
-        pair_constants: wp.array(dtype=pvec),  # (M*M,) E*, G*, damping, mu_s, mu_k, mu_r
+        pair_constants: wp.array(dtype=pvec),  # (M*M,) PairConstants of each pair of materials
         num_materials: int,
         plane_point: wp.array(dtype=vec3),  # (P,) m
         plane_normal: wp.array(dtype=vec3),  # (P,) unit
@@ -130,8 +132,14 @@ def make_force_kernel(features: Features, predicted: bool = False):
             xi_old = xi_zero
             if wp.static(friction):
                 xi_old = contact_history[base + k]
-            f_n, f_t, xi = pair_law(n, overlap, v_c, v_cd, xi_old, ri * rj / (ri + rj),
-                                    mi * mj / (mi + mj), c[0], c[1], c[2], c[3], c[4], v_ref, dt)
+            g = geometry()
+            g.normal = n
+            g.overlap = overlap
+            g.v_contact = v_c
+            g.v_damp = v_cd
+            g.r_eff = ri * rj / (ri + rj)
+            g.m_eff = mi * mj / (mi + mj)
+            f_n, f_t, xi = contact_law(g, c, xi_old, v_ref, dt)
             if wp.static(friction):
                 contact_history[base + k] = xi
             f = f_t - f_n * n
@@ -145,8 +153,8 @@ def make_force_kernel(features: Features, predicted: bool = False):
                 m_old = xi_zero
                 if wp.static(spring):
                     m_old = contact_rolling[base + k]
-                m_r, m_hist = rolling_law(n, overlap, w - angular_velocities[j], m_old, ri * rj / (ri + rj), c[1],
-                                          f_n, c[5], dt)
+                m_r, m_hist = rolling_law(n, overlap, w - angular_velocities[j], m_old, ri * rj / (ri + rj), c.shear,
+                                          f_n, c.rolling_friction, dt)
                 if wp.static(spring):
                     contact_rolling[base + k] = m_hist
                 t_i = t_i + m_r
@@ -185,9 +193,11 @@ def make_force_kernel(features: Features, predicted: bool = False):
                     w_wall = wall_spin[p]
                     v_wall = (wall_velocity[p] + wp.cross(w_wall, c_p - wall_origin[p]) + sv
                               - wp.dot(sv, plane_normal[p]) * plane_normal[p])
-                overlap, n, f_n, f_t, xi = plane_law(x, ri, mi, v - v_wall, w, v_d - v_wall, w_d, plane_point[p],
-                                                     plane_normal[p], xw_old, cw[0], cw[1], cw[2], cw[3], cw[4],
-                                                     v_ref, dt)
+                # (touching: the same expression as the test above, so the overlap is > 0)
+                gw = wall_geometry(x, ri, mi, v - v_wall, w, v_d - v_wall, w_d, plane_point[p], plane_normal[p])
+                overlap = gw.overlap
+                n = gw.normal
+                f_n, f_t, xi = contact_law(gw, cw, xw_old, v_ref, dt)
                 if wp.static(friction):
                     wall_history[h] = xi
                 if overlap > ri:
@@ -205,7 +215,7 @@ def make_force_kernel(features: Features, predicted: bool = False):
                     mw_old = xi_zero
                     if wp.static(spring):
                         mw_old = wall_rolling[h]
-                    m_w, m_hist = rolling_law(n, overlap, w - w_wall, mw_old, ri, cw[1], f_n, cw[5], dt)
+                    m_w, m_hist = rolling_law(n, overlap, w - w_wall, mw_old, ri, cw.shear, f_n, cw.rolling_friction, dt)
                     if wp.static(spring):
                         wall_rolling[h] = m_hist
                     t_i = t_i + m_w

@@ -125,3 +125,22 @@ def make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "rest
                               mu_s, mu_k, v_ref, dt)
 
     return pair_law
+
+
+@functools.cache
+def make_contact_law(scalar=wp.float32, friction: bool = True, damping: str = "restitution"):
+    """Return ``contact_law(g: ContactGeometry, c: PairConstants, xi, v_ref, dt) -> (f_n, f_t, xi_new)``:
+    ``pair_law`` applied to a contact's geometry and its pair's constants, the one law that sphere pairs,
+    planes and mesh triangles share."""
+    from .constants import contact_geometry_struct, pair_constants_struct
+
+    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
+    geometry, constants = contact_geometry_struct(scalar), pair_constants_struct(scalar)
+    law = make_pair_law(scalar, friction, damping, damper_velocity=True)
+
+    @wp.func
+    def contact_law(g: geometry, c: constants, xi: vec3, v_ref: scalar, dt: scalar):
+        return law(g.normal, g.overlap, g.v_contact, g.v_damp, xi, g.r_eff, g.m_eff, c.youngs, c.shear, c.damping,
+                   c.static_friction, c.friction, v_ref, dt)
+
+    return contact_law

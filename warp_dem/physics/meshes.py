@@ -135,15 +135,17 @@ def make_candidates_kernel(scalar):
 def make_mesh_force_kernel(features, predicted: bool = False):
     """The sphere-mesh contact pass: for each sphere, its contacts (one per smooth surface, see the module
     docstring), each through the plane law at its closest point, with the wall's velocity there."""
+    from .hertz_mindlin import make_contact_law
     from .rolling import make_rolling_law
-    from .walls import make_plane_law, make_wall_load
+    from .walls import make_wall_geometry, make_wall_load
 
-    scalar, vec3, pvec = features.scalar, features.vec3, features.pair_vec
+    scalar, vec3, pvec = features.scalar, features.vec3, features.pair_constants
     quat = features.quat
     friction, spring, rolling = features.friction, features.rolling_history, bool(features.rolling)
     moving = features.moving_walls
     closest = make_closest_point(scalar)
-    plane_law = make_plane_law(scalar, friction, features.damping, damper_velocity=True)
+    contact_law = make_contact_law(scalar, friction, features.damping)
+    wall_geometry = make_wall_geometry(scalar)
     rolling_law = make_rolling_law(scalar, features.rolling or "cdt")
     add_wall_load = make_wall_load(scalar, moving)
 
@@ -157,7 +159,7 @@ def make_mesh_force_kernel(features, predicted: bool = False):
         mesh_triangles: wp.array(dtype=wp.vec3i),  # (T,)
         triangle_group: wp.array(dtype=wp.int32),  # (T,) global smooth-surface id
         triangle_wall: wp.array(dtype=wp.int32),  # (T,) wall index (P + mesh)
-        wall_constants: wp.array(dtype=pvec),  # (M_materials * W,) E*, G*, damping, mu_s, mu_k, mu_r
+        wall_constants: wp.array(dtype=pvec),  # (M_materials * W,) PairConstants of each material and wall
         num_walls: int,  # W
         v_ref: scalar,  # m/s
         dt: scalar,  # s
@@ -292,9 +294,11 @@ def make_mesh_force_kernel(features, predicted: bool = False):
             xi_old = vzero
             if wp.static(friction):
                 xi_old = mesh_history[h]
-            ov, n, f_n, f_t, xi = plane_law(x, ri, mi, v - v_wall, w, v_d - v_wall, w_d, c, nrm, xi_old, cw[0],
-                                            cw[1], cw[2], cw[3], cw[4], v_ref, dt)
-            ov = wp.max(ov, zero)  # (R - dot(d, d/|d|) may round below R - |d| > 0)
+            g = wall_geometry(x, ri, mi, v - v_wall, w, v_d - v_wall, w_d, c, nrm)
+            g.overlap = overlap  # R - |d| > 0 (R - d . d/|d| may round below it)
+            ov = overlap
+            n = g.normal
+            f_n, f_t, xi = contact_law(g, cw, xi_old, v_ref, dt)
             if wp.static(friction):
                 mesh_history[h] = xi
             if overlap > ri:
@@ -312,7 +316,7 @@ def make_mesh_force_kernel(features, predicted: bool = False):
                 m_old = vzero
                 if wp.static(spring):
                     m_old = mesh_rolling[h]
-                m_r, m_hist = rolling_law(n, ov, w - w_wall, m_old, ri, cw[1], f_n, cw[5], dt)
+                m_r, m_hist = rolling_law(n, ov, w - w_wall, m_old, ri, cw.shear, f_n, cw.rolling_friction, dt)
                 if wp.static(spring):
                     mesh_rolling[h] = m_hist
                 tq = tq + m_r

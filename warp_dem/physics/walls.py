@@ -25,6 +25,7 @@ def make_plane_law(scalar=wp.float32, friction: bool = True, damping: str = "res
     """
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     pair_law = make_pair_law(scalar, friction, damping, damper_velocity=True)
+    wall_geometry = make_wall_geometry(scalar)
 
     @wp.func
     def plane_law_split(
@@ -47,17 +48,14 @@ def make_plane_law(scalar=wp.float32, friction: bool = True, damping: str = "res
         dt: scalar,
     ):
         zero = scalar(0.0)
-        overlap = radius - wp.dot(x - plane_point, plane_normal)
-        n = -plane_normal
+        g = wall_geometry(x, radius, mass, v, w, v_damp, w_damp, plane_point, plane_normal)
         f_n = zero
         f_t = vec3(zero, zero, zero)
         xi_new = vec3(zero, zero, zero)
-        if overlap > zero:
-            v_c = v + radius * wp.cross(w, n)
-            v_d = v_damp + radius * wp.cross(w_damp, n)
-            f_n, f_t, xi_new = pair_law(n, overlap, v_c, v_d, xi, radius, mass, youngs, shear, damping,
-                                        mu_s, mu_k, v_ref, dt)
-        return overlap, n, f_n, f_t, xi_new
+        if g.overlap > zero:
+            f_n, f_t, xi_new = pair_law(g.normal, g.overlap, g.v_contact, g.v_damp, xi, radius, mass, youngs, shear,
+                                        damping, mu_s, mu_k, v_ref, dt)
+        return g.overlap, g.normal, f_n, f_t, xi_new
 
     if damper_velocity:
         return plane_law_split
@@ -113,3 +111,29 @@ def make_wall_load(scalar=wp.float32, moving: bool = False):
             wp.atomic_add(wall_work, 0, (wp.dot(fd, vw) + wp.dot(cd, ww)) * wp.float64(dt))
 
     return add_wall_load
+
+
+@functools.cache
+def make_wall_geometry(scalar=wp.float32):
+    """Return ``wall_geometry(x, radius, mass, v, w, v_damp, w_damp, point, normal) -> ContactGeometry``:
+    a sphere against the tangent plane through ``point`` with unit ``normal`` towards the sphere (an
+    infinite plane, or a triangle at its closest point): n = -normal, delta = R - (x - point) . normal,
+    v_c = v + R w x n with ``v`` the sphere's velocity relative to the wall's surface there."""
+    from .constants import contact_geometry_struct
+
+    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
+    geometry = contact_geometry_struct(scalar)
+
+    @wp.func
+    def wall_geometry(x: vec3, radius: scalar, mass: scalar, v: vec3, w: vec3, v_damp: vec3, w_damp: vec3,
+                      point: vec3, normal: vec3):
+        g = geometry()
+        g.normal = -normal
+        g.overlap = radius - wp.dot(x - point, normal)
+        g.v_contact = v + radius * wp.cross(w, g.normal)
+        g.v_damp = v_damp + radius * wp.cross(w_damp, g.normal)
+        g.r_eff = radius
+        g.m_eff = mass
+        return g
+
+    return wall_geometry

@@ -1,0 +1,70 @@
+"""Silo discharge against the Beverloo law, over three orifice sizes (issue 11, §5).
+
+    python docs/validation/beverloo.py            # writes docs/validation/beverloo.json and prints a table
+
+A flat-bottomed square silo (side 30 mm, planes) on a plate with a square orifice of side L (a mesh),
+gated until the loose fill has settled, then opened (``warp_dem.scenes.equipment.silo_scene``); 6,000
+glass-like beads of diameter d = 1.5 mm (E = 5 MPa, e = 0.5, mu = 0.5, mu_r = 0.05). The steady rate W is
+the slope of the discharged mass between 20 % and 80 % of what leaves in the window; its constancy while
+the fill drops (Janssen: the pressure at the orifice saturates) is the ratio of the rates over the first
+and second halves of that range.
+
+Beverloo (1961): W = C rho_b sqrt(g) (D - k d)^(5/2), with rho_b the bed's bulk density. W^(2/5) is then
+linear in D: a straight-line fit over the three orifices gives C and k. For a square orifice D is taken
+as its side L (the hydraulic diameter; Beverloo's own data were circular). Published ranges
+(Nedderman, *Statics and Kinematics of Granular Materials*, 1992, §10.3): C = 0.55 to 0.65, k = 1.2 to
+3 (about 1.5 for spheres). With D/d of 5 to 8 these orifices sit where the law starts to hold.
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from warp_dem import Simulation
+from warp_dem.scenes.equipment import silo_scene
+
+HALF, RADIUS, SPHERES = 0.015, 0.75e-3, 6000
+SIDES = (0.0075, 0.0095, 0.0115)  # m: D/d = 5, 6.3, 7.7
+
+
+def discharge(side: float, settle: float = 0.35, window: float = 0.35) -> dict:
+    s, gate = silo_scene(spheres=SPHERES, orifice=side, half=HALF, radius=RADIUS)
+    sim = Simulation(s, check_every=200)
+    sim.step(int(settle / sim.dt) // 200 * 200)
+    x, r = sim.get("positions"), sim.get("radii")
+    height = float(np.percentile(x[:, 2] + r, 99))
+    rho_b = float(np.sum(sim.model.mass_np[:sim.num_active])) / ((2 * HALF) ** 2 * height)  # bulk density
+    sim.set_wall(gate, enabled=False)
+    t0, times, masses = sim.time, [], []
+    for _ in range(int(window / sim.dt) // 200):
+        sim.step(200)
+        times.append(sim.time - t0)
+        masses.append(sim.stats()["removed_mass"])
+    t, m = np.array(times), np.array(masses)
+    lo, mid, hi = 0.2 * m[-1], 0.5 * m[-1], 0.8 * m[-1]
+    fit = lambda a, b: float(np.polyfit(t[(m >= a) & (m <= b)], m[(m >= a) & (m <= b)], 1)[0])  # noqa: E731
+    return {"side": side, "rate": fit(lo, hi), "first_half": fit(lo, mid), "second_half": fit(mid, hi),
+            "bulk_density": rho_b, "fill_height": height, "discharged": int(sim.stats()["removed"])}
+
+
+def main():
+    runs = [discharge(side) for side in SIDES]
+    d = 2 * RADIUS
+    D = np.array([r["side"] for r in runs])
+    W = np.array([r["rate"] for r in runs])
+    rho_b = float(np.mean([r["bulk_density"] for r in runs]))
+    slope, intercept = np.polyfit(D, W**0.4, 1)
+    C = slope**2.5 / (rho_b * np.sqrt(9.81))
+    k = -intercept / (slope * d)
+    out = {"runs": runs, "C": float(C), "k": float(k), "bulk_density": rho_b, "C_range": [0.55, 0.65],
+           "k_range": [1.2, 3.0]}
+    Path(__file__).with_name("beverloo.json").write_text(json.dumps(out, indent=1))
+    for r in runs:
+        print(f"L = {1e3 * r['side']:.1f} mm (D/d = {r['side'] / d:.1f}): W = {1e3 * r['rate']:.2f} g/s, first/second "
+              f"half {r['first_half'] / r['second_half']:.3f}, {r['discharged']} discharged, fill {1e3 * r['fill_height']:.0f} mm")
+    print(f"Beverloo fit: C = {C:.3f} (published 0.55-0.65), k = {k:.2f} (1.2-3), bulk density {rho_b:.0f} kg/m^3")
+
+
+if __name__ == "__main__":
+    main()

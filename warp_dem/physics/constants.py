@@ -1,0 +1,56 @@
+"""The contact law's constants of a pair of materials, as one named struct (per precision).
+
+``Model`` holds an array of them for every pair of sphere materials and every (material, wall); the
+force passes read ``c.youngs`` and so on. Values from ``materials.pair_constants``.
+"""
+
+import functools
+
+import warp as wp
+
+
+@functools.cache
+def pair_constants_struct(scalar):
+    """The ``PairConstants`` struct in precision ``scalar`` (wp.float32 or wp.float64)."""
+
+    @wp.struct
+    class PairConstants:
+        youngs: scalar  # E* [Pa], effective Young's modulus of the pair
+        shear: scalar  # G* [Pa], effective shear modulus
+        damping: scalar  # dimensionless damping constant of the pair (see materials.pair_constants)
+        static_friction: scalar  # mu_s
+        friction: scalar  # mu_k, kinetic
+        rolling_friction: scalar  # mu_r
+
+    return PairConstants
+
+
+def pair_constants_array(rows, scalar, device) -> wp.array:
+    """A wp.array of PairConstants from ``materials.PairConstants`` records (at least one row)."""
+    struct = pair_constants_struct(scalar)
+    items = []
+    for c in rows:
+        s = struct()
+        s.youngs, s.shear, s.damping = scalar(c.youngs), scalar(c.shear), scalar(c.damping)
+        s.static_friction, s.friction = scalar(c.static_friction), scalar(c.friction)
+        s.rolling_friction = scalar(c.rolling_friction)
+        items.append(s)
+    return wp.array(items, dtype=struct, device=device)
+
+
+@functools.cache
+def contact_geometry_struct(scalar):
+    """The ``ContactGeometry`` struct in precision ``scalar``: what a sphere-sphere, sphere-plane or
+    sphere-triangle contact hands the one contact law (``hertz_mindlin.make_contact_law``)."""
+    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
+
+    @wp.struct
+    class ContactGeometry:
+        normal: vec3  # unit, from sphere i into its partner or the wall
+        overlap: scalar  # delta > 0 [m]
+        v_contact: vec3  # contact-point velocity of i relative to the partner or wall [m/s] (the spring's)
+        v_damp: vec3  # the same, as the dashpots see it [m/s]
+        r_eff: scalar  # R* [m] (R for a wall)
+        m_eff: scalar  # m* [kg] (m for a wall)
+
+    return ContactGeometry
