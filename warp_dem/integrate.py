@@ -51,10 +51,19 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
         domain_upper: vec3,  # m
         outlet_lower: wp.array(dtype=vec3),  # (O,) m, boxes that remove a centre entering them
         outlet_upper: wp.array(dtype=vec3),  # (O,) m
+        wall_force: wp.array(dtype=wp.vec3d),  # (2W,) N: the last force pass's loads [0, W) move into the sums
+        wall_torque: wp.array(dtype=wp.vec3d),  # (2W,) N m    [W, 2W), and start again from 0
+        num_walls: int,
         status: wp.array(dtype=wp.int32),
     ):
         i = wp.tid()
         zero = scalar(0.0)
+        if i == 0 and drift_dt > zero:
+            for k in range(num_walls):
+                wall_force[num_walls + k] = wall_force[num_walls + k] + wall_force[k]
+                wall_torque[num_walls + k] = wall_torque[num_walls + k] + wall_torque[k]
+                wall_force[k] = wp.vec3d(0.0, 0.0, 0.0)
+                wall_torque[k] = wp.vec3d(0.0, 0.0, 0.0)
         if i >= status[dg.ACTIVE]:  # an inactive slot; thread 0 still counts the step
             if i == 0 and drift_dt > zero:
                 status[dg.STEP] = status[dg.STEP] + 1

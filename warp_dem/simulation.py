@@ -211,7 +211,8 @@ class Simulation:
             return [m.particle_inv_mass, m.particle_inv_inertia, wl.gravity, wl.speed, s(kick), s(drift), half_skin_sq,
                     s(0.5 * self.dt), c.position_at_build, st.forces, st.torques, st.positions, st.velocities,
                     st.angular_velocities, st.orientations, st.velocities_predicted,
-                    st.angular_velocities_predicted, *self._domain, *self._outlets, self.status]
+                    st.angular_velocities_predicted, *self._domain, *self._outlets, wl.force, wl.torque, m.num_walls,
+                    self.status]
 
         # velocity Verlet: kick dt/2, drift, forces, kick dt/2 (consecutive half kicks fused); symplectic
         # Euler: kick dt with the forces of the previous positions, then drift (no closing kick)
@@ -226,6 +227,7 @@ class Simulation:
         self.walls.launch(self.status, dg.STEP)
         self.contacts.rebuild(st.positions, st.velocities, self.status)
         self._launch_forces()
+        self.walls.host_pass(before=False)  # loads are counted per step: not this pass at t = 0
         self._check(initial=True)
         self._energy_kernel = dg.make_energy_kernel(s)
         self._energy = wp.zeros(1, dtype=wp.float64, device=self.device)
@@ -318,8 +320,6 @@ class Simulation:
             self._check(block=k)
             if self.model.num_walls:  # the loads of this block, then the block sums restart
                 self._wall_loads = self.walls.take_loads(k)
-                self.walls.force[self.model.num_walls:].zero_()
-                self.walls.torque[self.model.num_walls:].zero_()
             if pop.exchange(self):  # particles left or entered: the energy bound restarts from here
                 self._energy_bound, self._energy_scale = self._energy_budget()
             if self.resort_every and self.rebuilds - self._sorted_at >= self.resort_every:
@@ -550,7 +550,9 @@ class Simulation:
         self.state.forces.zero_()
         self.state.torques.zero_()
         self._rebuild()
+        self.walls.host_pass(before=True)
         self._launch_forces()
+        self.walls.host_pass(before=False)
         self._check(initial=True)
 
     def resort(self) -> None:

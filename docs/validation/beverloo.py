@@ -2,16 +2,16 @@
 
     python docs/validation/beverloo.py            # writes docs/validation/beverloo.json and prints a table
 
-A flat-bottomed square silo (side 30 mm, planes) on a plate with a square orifice of side L (a mesh),
-gated until the loose fill has settled, then opened (``warp_dem.scenes.equipment.silo_scene``); 6,000
-glass-like beads of diameter d = 1.5 mm (E = 5 MPa, e = 0.5, mu = 0.5, mu_r = 0.05). The steady rate W is
+A flat-bottomed square silo (side 32 mm, planes) on a plate with a circular orifice of diameter D (a
+48-gon in a mesh), gated until the loose fill has settled, then opened
+(``warp_dem.scenes.equipment.silo_scene(round_orifice=True)``); 12,000 glass-like beads of diameter
+d = 1.5 mm (E = 5 MPa, e = 0.5, mu = 0.5, mu_r = 0.05). The steady rate W is
 the slope of the discharged mass between 20 % and 80 % of what leaves in the window; its constancy while
 the fill drops (Janssen: the pressure at the orifice saturates) is the ratio of the rates over the first
 and second halves of that range.
 
 Beverloo (1961): W = C rho_b sqrt(g) (D - k d)^(5/2), with rho_b the bed's bulk density. W^(2/5) is then
-linear in D: a straight-line fit over the three orifices gives C and k. For a square orifice D is taken
-as its side L (the hydraulic diameter; Beverloo's own data were circular). Published ranges
+linear in D: a straight-line fit over the three orifices gives C and k. Published ranges
 (Nedderman, *Statics and Kinematics of Granular Materials*, 1992, §10.3): C = 0.55 to 0.65, k = 1.2 to
 3 (about 1.5 for spheres). With D/d of 5 to 8 these orifices sit where the law starts to hold.
 """
@@ -24,12 +24,12 @@ import numpy as np
 from warp_dem import Simulation
 from warp_dem.scenes.equipment import silo_scene
 
-HALF, RADIUS, SPHERES = 0.015, 0.75e-3, 6000
-SIDES = (0.0075, 0.0095, 0.0115)  # m: D/d = 5, 6.3, 7.7
+HALF, RADIUS, SPHERES = 0.016, 0.75e-3, 12000
+SIDES = (0.0075, 0.009, 0.0105)  # m, orifice diameters: D/d = 5, 6, 7; the silo is 3 D wide or more
 
 
-def discharge(side: float, settle: float = 0.35, window: float = 0.35) -> dict:
-    s, gate = silo_scene(spheres=SPHERES, orifice=side, half=HALF, radius=RADIUS)
+def discharge(side: float, settle: float = 0.4, window: float = 0.3) -> dict:
+    s, gate = silo_scene(spheres=SPHERES, orifice=side, half=HALF, radius=RADIUS, round_orifice=True)
     sim = Simulation(s, check_every=200)
     sim.step(int(settle / sim.dt) // 200 * 200)
     x, r = sim.get("positions"), sim.get("radii")
@@ -61,7 +61,7 @@ def main():
            "k_range": [1.2, 3.0]}
     Path(__file__).with_name("beverloo.json").write_text(json.dumps(out, indent=1))
     for r in runs:
-        print(f"L = {1e3 * r['side']:.1f} mm (D/d = {r['side'] / d:.1f}): W = {1e3 * r['rate']:.2f} g/s, first/second "
+        print(f"D = {1e3 * r['side']:.1f} mm (D/d = {r['side'] / d:.1f}): W = {1e3 * r['rate']:.2f} g/s, first/second "
               f"half {r['first_half'] / r['second_half']:.3f}, {r['discharged']} discharged, fill {1e3 * r['fill_height']:.0f} mm")
     print(f"Beverloo fit: C = {C:.3f} (published 0.55-0.65), k = {k:.2f} (1.2-3), bulk density {rho_b:.0f} kg/m^3")
 

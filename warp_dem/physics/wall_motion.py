@@ -46,12 +46,8 @@ def make_pose_kernel(scalar):
         origin: wp.array(dtype=vec3),  # m, the rotation's origin now
         plane_point: wp.array(dtype=vec3),  # (P,) m, world
         plane_normal: wp.array(dtype=vec3),  # (P,)
-        force: wp.array(dtype=wp.vec3d),  # (2W,) N: this step's part [0, W) starts from zero
-        torque: wp.array(dtype=wp.vec3d),  # (2W,) N m
     ):
         k = wp.tid()
-        force[k] = wp.vec3d(0.0, 0.0, 0.0)
-        torque[k] = wp.vec3d(0.0, 0.0, 0.0)
         t = wp.float64(step[step_slot]) * dt
         tt = times[k]
         begin = wp.max(tt[0], tt[1])
@@ -171,7 +167,7 @@ class WallState:
         self.work = wp.zeros(1, dtype=wp.float64, device=dev)  # (1,) J
         self.gravity = wp.array(np.asarray([gravity], dtype=np_s), dtype=vec3, device=dev)  # (1,) m/s^2
         self.speed = wp.zeros(1, dtype=f.scalar, device=dev)  # (1,) m/s, the fastest a mesh point can move
-        self._kernel = make_pose_kernel(f.scalar) if model.num_walls else None
+        self._kernel = make_pose_kernel(f.scalar) if f.moving_walls else None  # walls at rest stay put
         self._update_speed()
 
     def _update_speed(self) -> None:
@@ -186,8 +182,8 @@ class WallState:
         self.speed.assign(np.array([best]))
 
     def launch(self, status, step_slot: int) -> None:
-        """Write the walls' poses, velocities and on/off for the force pass of this step, and zero this
-        step's loads (one launch per step in a scene with walls)."""
+        """Write the walls' poses, velocities and on/off for the force pass of this step (a scene with a
+        moving wall; walls at rest keep the poses they were given)."""
         if self._kernel is None:
             return
         m = self.model
@@ -196,7 +192,7 @@ class WallState:
                           self.translation_at_ref, self.times, self.enabled, m.plane_point_body, m.plane_normal_body,
                           m.num_planes, status, step_slot, wp.float64(self.dt)],
                   outputs=[self.rotation, self.translation, self.velocity, self.spin, self.origin, self.plane_point,
-                           self.plane_normal, self.force, self.torque])
+                           self.plane_normal])
 
     def set_motion(self, k: int, motion, t: float) -> None:
         """Wall k (internal index) follows ``motion`` from where it is at time ``t``."""
@@ -219,14 +215,44 @@ class WallState:
     def set_enabled(self, k: int, on: bool) -> None:
         self.enabled_np[k] = int(on)
         self.enabled.assign(self.enabled_np)
+        m = self.model
+        if self._kernel is None and k < m.num_planes:  # at rest: the host moves a plane that is off out of reach
+            pt = m.plane_point_body.numpy()[k].astype(np.float64)
+            nrm = m.plane_normal_body.numpy()[k].astype(np.float64)
+            points = self.plane_point.numpy().copy()
+            points[k] = pt if on else pt - 1e30 * nrm
+            self.plane_point.assign(points)
 
     def take_loads(self, steps: int) -> dict:
-        """The loads of the last force pass and the mean over the last ``steps`` passes; the block sums restart."""
+        """The loads of the last force pass and the mean over the last ``steps`` passes, and restart the
+        block sums. The sums hold every pass but the last (the next drift adds it), so the mean adds it,
+        and the restarted sums start from minus it."""
         w = self.model.num_walls
         f, t = self.force.numpy().astype(np.float64), self.torque.numpy().astype(np.float64)
-        out = {"force": f[:w].copy(), "torque": t[:w].copy(), "mean_force": f[w:2 * w] / max(steps, 1),
-               "mean_torque": t[w:2 * w] / max(steps, 1), "steps": steps}
+        out = {"force": f[:w].copy(), "torque": t[:w].copy(),
+               "mean_force": (f[w:2 * w] + f[:w]) / max(steps, 1),
+               "mean_torque": (t[w:2 * w] + t[:w]) / max(steps, 1), "steps": steps}
+        f[w:2 * w], t[w:2 * w] = -f[:w], -t[:w]
+        self.force.assign(f)
+        self.torque.assign(t)
         return out
+
+    def host_pass(self, before: bool) -> None:
+        """Keep the block sums to the steps' own force passes around an extra pass made between steps
+        (the first, at t = 0, or a refresh after ``set``): ``before`` it, move the pending pass into the
+        sums as a drift would; after it, take the extra pass back out of what the next drift will add."""
+        w = self.model.num_walls
+        if not w:
+            return
+        f, t = self.force.numpy().astype(np.float64), self.torque.numpy().astype(np.float64)
+        for a in (f, t):
+            if before:
+                a[w:2 * w] += a[:w]
+                a[:w] = 0.0
+            else:
+                a[w:2 * w] -= a[:w]
+        self.force.assign(f)
+        self.torque.assign(t)
 
     def state(self) -> dict:
         """What a checkpoint needs to put the walls back: motion rows, on/off, gravity, work done."""
@@ -237,7 +263,7 @@ class WallState:
         self.rows = [dict(r) for r in d["rows"]]
         if self.rows:
             self._write_rows()
-        self.enabled_np[:] = d["enabled"]
-        self.enabled.assign(self.enabled_np)
+        for k, on in enumerate(d["enabled"]):
+            self.set_enabled(k, bool(on))
         self.gravity.assign(np.asarray([d["gravity"]], dtype=self.gravity.numpy().dtype))
         self.work.assign(np.array([d["work"]]))

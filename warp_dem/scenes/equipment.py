@@ -121,18 +121,23 @@ def piston_press(spheres=400, speed=0.02, travel=0.007, gap=0.005, settle=0.2, r
 
 
 def silo_scene(spheres: int = 3000, orifice: float = 0.012, half: float = 0.02, radius: float = 1e-3, seed: int = 3,
-               material: Material | None = None) -> tuple[Scene, int]:
+               material: Material | None = None, round_orifice: bool = False) -> tuple[Scene, int]:
     """A square silo of side 2 ``half`` (planes) on a floor plate with a square ``orifice`` (a mesh),
     closed by a gate (a second mesh over the hole), loosely filled (packing fraction 0.2, to settle) with
-    ``spheres`` of ``radius``; an outlet box 30 mm below the floor removes what falls through. Returns
+    ``spheres`` of ``radius``; an outlet box 30 mm below the floor removes what falls through
+    (``round_orifice``: a circular orifice of diameter ``orifice`` instead of a square one). Returns
     the scene and the gate's wall id (``sim.set_wall(gate, enabled=False)`` opens it)."""
     mat = material or Material(density=2500.0, youngs_modulus=5e6, poisson_ratio=0.3, restitution=0.5,
                                friction=0.5, rolling_friction=0.05)
     s = Scene()
-    s.add_mesh(*plate_with_hole(half, orifice), material=mat, name="floor")
-    h = 0.5 * orifice
-    gate = s.add_mesh(np.array([[-h, -h, 0.0], [h, -h, 0.0], [h, h, 0.0], [-h, h, 0.0]]), np.array([[0, 1, 2], [0, 2, 3]]),
-                      material=mat, name="gate")
+    if round_orifice:  # a circular orifice of diameter ``orifice``
+        s.add_mesh(*plate_with_round_hole(1.5 * half, orifice), material=mat, name="floor")
+        gate = s.add_mesh(*round_gate(orifice), material=mat, name="gate")
+    else:  # a square orifice of side ``orifice``
+        s.add_mesh(*plate_with_hole(half, orifice), material=mat, name="floor")
+        h = 0.5 * orifice
+        gate = s.add_mesh(np.array([[-h, -h, 0.0], [h, -h, 0.0], [h, h, 0.0], [-h, h, 0.0]]),
+                          np.array([[0, 1, 2], [0, 2, 3]]), material=mat, name="gate")
     for point, normal in [((-half, 0, 0), (1, 0, 0)), ((half, 0, 0), (-1, 0, 0)), ((0, -half, 0), (0, 1, 0)),
                           ((0, half, 0), (0, -1, 0))]:
         s.add_plane(point, normal, material=mat)
@@ -141,3 +146,23 @@ def silo_scene(spheres: int = 3000, orifice: float = 0.012, half: float = 0.02, 
     s.set_domain((-2 * half, -2 * half, -0.05), (2 * half, 2 * half, height + 0.05))
     s.add_outlet((-2 * half, -2 * half, -0.05), (2 * half, 2 * half, -0.03))
     return s, gate
+
+
+def plate_with_round_hole(outer: float, diameter: float, sides: int = 48, z: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """An annulus at height z from a circular orifice of ``diameter`` (a ``sides``-gon inscribed in it)
+    out to radius ``outer``: a floor with a round hole (reach past a box's corners with outer > half x
+    sqrt 2); and the matching disc that closes it is ``round_gate``."""
+    a = np.linspace(0.0, 2.0 * np.pi, sides, endpoint=False)
+    ring = np.c_[np.cos(a), np.sin(a), np.zeros(sides)]
+    v = np.r_[0.5 * diameter * ring, outer * ring] + [0.0, 0.0, z]
+    k = np.arange(sides)
+    t = np.r_[np.c_[k, (k + 1) % sides, sides + (k + 1) % sides], np.c_[k, sides + (k + 1) % sides, sides + k]]
+    return v, t
+
+
+def round_gate(diameter: float, sides: int = 48, z: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """The disc (a fan of ``sides`` triangles) that exactly closes ``plate_with_round_hole``'s orifice."""
+    a = np.linspace(0.0, 2.0 * np.pi, sides, endpoint=False)
+    v = np.r_[[[0.0, 0.0, z]], np.c_[0.5 * diameter * np.cos(a), 0.5 * diameter * np.sin(a), np.full(sides, z)]]
+    k = np.arange(sides)
+    return v, np.c_[np.zeros(sides, int), 1 + k, 1 + (k + 1) % sides]
