@@ -30,7 +30,9 @@ def test_loads_on_the_floor_are_the_weight_of_the_bed():
                           ((0, 0.01, 0), (0, -1, 0))]:
         s.add_plane(point, normal)
     s.add_box_fill((-0.01, -0.01, 0.0), (0.01, 0.01, 0.03), MAT, radii=0.0015, count=120, seed=2)
-    sim = wd.Simulation(s, check_every=500, precision="float64")
+    with pytest.raises(ValueError, match=r"wall_loads=True"):
+        wd.Simulation(s, check_every=500).wall_loads()  # planes at rest: loads only on request
+    sim = wd.Simulation(s, check_every=500, precision="float64", wall_loads=True)
     sim.step(60_000)
     weight = float(np.sum(sim.model.mass_np[:sim.num_active])) * G
     loads = sim.wall_loads()

@@ -25,6 +25,7 @@ class Features:
     single_material: bool = False  # one pair-constant row for every contact: no per-pair lookups
     meshes: bool = False  # the scene has triangle-mesh walls (their own contact pass)
     moving_walls: bool = False  # some wall moves (or is a belt): wall velocities in the contact velocity
+    wall_loads: bool = False  # the force passes add up the loads on the walls (Simulation(wall_loads=))
 
     @property
     def rotation(self) -> bool:
@@ -119,7 +120,7 @@ class Model:
 
     def __init__(self, scene: Scene, precision: str = "float32", damping: str = "restitution", device="cpu",
                  rolling: str = "epsd2", specialize: bool = True, capacity: int | None = None,
-                 radius_range: tuple | None = None):
+                 radius_range: tuple | None = None, wall_loads: bool | None = None):
         if precision not in ("float32", "float64"):
             raise ValueError(f"precision={precision!r}; allowed: 'float32', 'float64'")
         if scene.num_spheres == 0 and not scene.inlets:
@@ -138,13 +139,15 @@ class Model:
         rolls = any(c.rolling_friction > 0 for row in pairs + walls for c in row)
         meshes = bool(scene.meshes)
         moving = any(wall.motion is not None or any(wall.surface_velocity) for wall in self.walls)
+        # loads by default where walls are equipment (meshes or moving walls); planes at rest only on request
+        loads = bool(self.walls) and (meshes or moving if wall_loads is None else bool(wall_loads))
         if specialize:  # compile only the physics the scene uses
             self.features = Features(scalar=scalar, friction=friction, walls=npl > 0, damping=damping,
                                      rolling=rolling if rolls else "", single_material=nm == 1, meshes=meshes,
-                                     moving_walls=moving)
+                                     moving_walls=moving, wall_loads=loads)
         else:  # the general kernels, for measuring what the specialisation saves
             self.features = Features(scalar=scalar, friction=True, walls=True, damping=damping, rolling=rolling,
-                                     single_material=False, meshes=meshes, moving_walls=True)
+                                     single_material=False, meshes=meshes, moving_walls=True, wall_loads=True)
         self.device = device
         n0 = scene.num_spheres
         self.capacity = max(n0, 1) if capacity is None else int(capacity)  # N: particle slots

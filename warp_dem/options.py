@@ -38,7 +38,9 @@ class Options:
         steps from captured graphs; resort_every: re-sort the particles into cell order at the first
         check after this many list builds (None: sort once, when built); capacity: particle slots,
         allocated once (None: the scene's spheres plus everything its inlets insert, rounded up to 64);
-        max_wall_triangles: mesh triangles within reach + skin of one sphere (slots per sphere).
+        max_wall_triangles: mesh triangles within reach + skin of one sphere (slots per sphere);
+        wall_loads: add up the force and torque on every wall (``sim.wall_loads()``); None: where the scene
+        has a mesh or a moving wall (planes at rest cost nothing for it unless asked).
     """
 
     dt: float | None = None
@@ -59,6 +61,7 @@ class Options:
     resort_every: int | None = None
     capacity: int | None = None
     max_wall_triangles: int = 32
+    wall_loads: bool | None = None
 
     def __post_init__(self):
         name = "Simulation: {}".format  # the options are given to Simulation; messages say so
@@ -68,6 +71,8 @@ class Options:
         ck.choice(name("damping"), self.damping, ("restitution", "viscous"))
         ck.flag(name("use_graph"), self.use_graph)
         ck.flag(name("specialize"), self.specialize)
+        if self.wall_loads is not None:
+            ck.flag(name("wall_loads"), self.wall_loads)
         for field, lo, hi, lo_open, allowed in [
                 ("dt", 0.0, None, True, "> 0 s, or None for automatic"),
                 ("skin", 0.0, None, False, ">= 0 m, or None"),

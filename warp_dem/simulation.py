@@ -122,7 +122,7 @@ class Simulation:
         ids = np.arange(scene.num_spheres) if _restore is None else np.asarray(_restore["ids"], dtype=np.int64)
         scene = scene.reordered(order)
         self.model = Model(scene, precision, o.damping, self.device, o.rolling, o.specialize, capacity,
-                           None if _restore is None else _restore["radius_range"])
+                           None if _restore is None else _restore["radius_range"], o.wall_loads)
         np_s = np.float64 if precision == "float64" else np.float32
         auto_dt, self.rayleigh_time = automatic_dt(self.model, design)
         if dt is None:
@@ -235,6 +235,7 @@ class Simulation:
         self._energy_bound, self._energy_scale = self._energy_budget()
         # the options in effect, resolved (what Simulation.load needs to rebuild this run exactly)
         self.options = dataclasses.replace(o, dt=self.dt, integrator=integrator, accuracy=None, skin=self.skin,
+                                           wall_loads=f.wall_loads,
                                            max_neighbors=int(max_neighbors), device=str(self.device),
                                            capacity=self.model.capacity,
                                            damping_reference_speed=self.damping_reference_speed)
@@ -466,8 +467,11 @@ class Simulation:
         """Per wall id: ``force`` [N] and ``torque`` [N m, about the wall's motion origin (the coordinate
         origin for a wall without motion)] exerted on the wall by the spheres in the last force pass,
         and ``mean_force``, ``mean_torque`` over the last checked block of ``steps`` steps."""
-        loads = getattr(self, "_wall_loads", None)
         m = self.model
+        if not m.features.wall_loads:
+            raise ValueError("wall_loads: this simulation does not add up wall loads (its walls are planes at rest, "
+                             "where they cost every step); build it with Simulation(..., wall_loads=True)")
+        loads = getattr(self, "_wall_loads", None)
         now_f = self.walls.force.numpy()[:m.num_walls].astype(np.float64)
         now_t = self.walls.torque.numpy()[:m.num_walls].astype(np.float64)
         out = []

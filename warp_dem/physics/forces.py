@@ -29,7 +29,8 @@ def make_force_kernel(features: Features, predicted: bool = False):
     rolling = bool(features.rolling)
     spring = features.rolling_history  # the rolling model keeps a spring per contact (epsd2)
     rolling_law = make_rolling_law(scalar, features.rolling or "cdt")
-    add_wall_load = make_wall_load(scalar, moving)
+    add_wall_load = make_wall_load(scalar, moving, features.wall_loads)
+    contact_point = moving or features.wall_loads
 
     @wp.kernel(module="unique")
     def contact_forces(
@@ -185,7 +186,9 @@ def make_force_kernel(features: Features, predicted: bool = False):
                 if wp.static(friction):
                     xw_old = wall_history[h]
                 # the wall's velocity at the contact point: v + omega x (c - origin), and a belt's along it
-                c_p = x - (wp.dot(x - plane_point[p], plane_normal[p])) * plane_normal[p]  # contact point
+                c_p = xi_zero
+                if wp.static(contact_point):  # the contact point on the plane
+                    c_p = x - (wp.dot(x - plane_point[p], plane_normal[p])) * plane_normal[p]
                 v_wall = xi_zero
                 w_wall = xi_zero
                 if wp.static(moving):
@@ -220,8 +223,9 @@ def make_force_kernel(features: Features, predicted: bool = False):
                         wall_rolling[h] = m_hist
                     t_i = t_i + m_w
                 # the reaction on the plane: -fw at c, and the rolling couple; torque about its origin
-                add_wall_load(wall_force, wall_torque, wall_work, p, num_walls, fw, c_p - wall_origin[p], m_w, v_wall,
-                              w_wall, dt)
+                if wp.static(contact_point):
+                    add_wall_load(wall_force, wall_torque, wall_work, p, num_walls, fw, c_p - wall_origin[p], m_w,
+                                  v_wall, w_wall, dt)
         if wp.static(walls and (friction or spring)):
             if now != was:
                 wall_touching[i] = now

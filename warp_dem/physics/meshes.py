@@ -147,7 +147,7 @@ def make_mesh_force_kernel(features, predicted: bool = False):
     contact_law = make_contact_law(scalar, friction, features.damping)
     wall_geometry = make_wall_geometry(scalar)
     rolling_law = make_rolling_law(scalar, features.rolling or "cdt")
-    add_wall_load = make_wall_load(scalar, moving)
+    add_wall_load = make_wall_load(scalar, moving, features.wall_loads)
 
     @wp.kernel(module="unique")
     def mesh_forces(

@@ -85,12 +85,13 @@ def make_plane_law(scalar=wp.float32, friction: bool = True, damping: str = "res
 
 
 @functools.cache
-def make_wall_load(scalar=wp.float32, moving: bool = False):
+def make_wall_load(scalar=wp.float32, moving: bool = False, loads: bool = True):
     """Return ``add_wall_load(wall_force, wall_torque, wall_work, k, num_walls, f, arm, couple, v_wall,
     w_wall, dt)``: the reaction of a contact force ``f`` [N] on a sphere, at lever ``arm`` [m] from wall
     k's origin, with a rolling ``couple`` [N m], added to wall k's load of this pass ([k]; the next drift
     moves it into the block's sum at [num_walls + k]), in float64; and, for moving walls, the work (f . v_wall + couple . w_wall) dt
-    [J] the wall does on the sphere (v_wall: the wall's velocity at the contact point, w_wall its spin)."""
+    [J] the wall does on the sphere (v_wall: the wall's velocity at the contact point, w_wall its spin).
+    ``loads=False`` (a scene whose wall loads nobody asked for) compiles the load part out."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
 
     @wp.func
@@ -98,10 +99,11 @@ def make_wall_load(scalar=wp.float32, moving: bool = False):
                       wall_work: wp.array(dtype=wp.float64), k: int, num_walls: int, f: vec3, arm: vec3,
                       couple: vec3, v_wall: vec3, w_wall: vec3, dt: scalar):
         fd = wp.vec3d(wp.float64(f[0]), wp.float64(f[1]), wp.float64(f[2]))
-        td = (wp.cross(wp.vec3d(wp.float64(arm[0]), wp.float64(arm[1]), wp.float64(arm[2])), fd)
-              + wp.vec3d(wp.float64(couple[0]), wp.float64(couple[1]), wp.float64(couple[2])))
-        wp.atomic_sub(wall_force, k, fd)
-        wp.atomic_sub(wall_torque, k, td)
+        if wp.static(loads):
+            td = (wp.cross(wp.vec3d(wp.float64(arm[0]), wp.float64(arm[1]), wp.float64(arm[2])), fd)
+                  + wp.vec3d(wp.float64(couple[0]), wp.float64(couple[1]), wp.float64(couple[2])))
+            wp.atomic_sub(wall_force, k, fd)
+            wp.atomic_sub(wall_torque, k, td)
         if wp.static(moving):
             vw = wp.vec3d(wp.float64(v_wall[0]), wp.float64(v_wall[1]), wp.float64(v_wall[2]))
             ww = wp.vec3d(wp.float64(w_wall[0]), wp.float64(w_wall[1]), wp.float64(w_wall[2]))
