@@ -30,7 +30,7 @@ SIDES = (0.0075, 0.009, 0.0105)  # m, orifice diameters: D/d = 5, 6, 7; the silo
 
 def discharge(side: float, settle: float = 0.4, window: float = 0.3) -> dict:
     s, gate = silo_scene(spheres=SPHERES, orifice=side, half=HALF, radius=RADIUS, round_orifice=True)
-    sim = Simulation(s, check_every=200)
+    sim = Simulation(s, check_every=200, max_wall_triangles=96)  # the gate is a fan of 48 triangles
     sim.step(int(settle / sim.dt) // 200 * 200)
     x, r = sim.get("positions"), sim.get("radii")
     height = float(np.percentile(x[:, 2] + r, 99))
