@@ -1,6 +1,7 @@
 """Silo discharge against the Beverloo law, over three orifice sizes (issue 11, §5).
 
     python docs/validation/beverloo.py            # writes docs/validation/beverloo.json and prints a table
+    python docs/validation/beverloo.py steady     # one orifice for longer: the rate while the fill drops
 
 A flat-bottomed square silo (side 32 mm, planes) on a plate with a circular orifice of diameter D (a
 48-gon in a mesh), gated until the loose fill has settled, then opened
@@ -66,5 +67,27 @@ def main():
     print(f"Beverloo fit: C = {C:.3f} (published 0.55-0.65), k = {k:.2f} (1.2-3), bulk density {rho_b:.0f} kg/m^3")
 
 
+def steady(side: float = 0.0105, window: float = 1.2, parts: int = 4):
+    """The rate over ``parts`` equal slices of a long discharge, with the fill height at each slice's
+    start: Janssen saturation means the rate does not follow the fill down."""
+    s, gate = silo_scene(spheres=SPHERES, orifice=side, half=HALF, radius=RADIUS, round_orifice=True)
+    sim = Simulation(s, check_every=200, max_wall_triangles=96)
+    sim.step(int(0.4 / sim.dt) // 200 * 200)
+    sim.set_wall(gate, enabled=False)
+    rows = []
+    per = int(window / parts / sim.dt) // 200 * 200
+    for k in range(parts):
+        x, r = sim.get("positions"), sim.get("radii")
+        inside = x[:, 2] > 0
+        height = float(np.percentile((x[:, 2] + r)[inside], 99))
+        m0, t0 = sim.stats()["removed_mass"], sim.time
+        sim.step(per)
+        rows.append({"fill_height": height, "rate": (sim.stats()["removed_mass"] - m0) / (sim.time - t0)})
+        print(f"slice {k}: fill {1e3 * height:.1f} mm, rate {1e3 * rows[-1]['rate']:.2f} g/s", flush=True)
+    Path(__file__).with_name("beverloo_steady.json").write_text(json.dumps({"side": side, "slices": rows}, indent=1))
+
+
 if __name__ == "__main__":
-    main()
+    import sys
+
+    steady() if sys.argv[1:] == ["steady"] else main()
