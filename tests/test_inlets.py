@@ -281,3 +281,23 @@ def test_resort_with_spare_slots_keeps_the_run():
     np.testing.assert_array_equal(runs[0][0], runs[1][0])
     np.testing.assert_array_equal(runs[0][2], runs[1][2])
     np.testing.assert_allclose(runs[0][1], runs[1][1], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("make, text", [
+    (lambda s: s.add_inlet((0, 0, 0), (0.1, 0.1, 0.1), 0.01, A, rate="fast"), r"add_inlet: rate='fast'"),
+    (lambda s: s.add_inlet((0, 0, 0), (0.1, 0.1, 0.1), 0.01, A, rate=1.0, count=2.5), r"add_inlet: count=2.5"),
+    (lambda s: s.add_inlet((0, 0, 0), (0.1, 0.1, 0.1), 0.01, "glass", rate=1.0), r"material='glass'"),
+    (lambda s: s.add_inlet((0, 0, 0), (0.1, 0.1), 0.01, A, rate=1.0), r"add_inlet: upper"),
+    (lambda s: s.add_outlet((0, 0, 0), "up"), r"add_outlet: upper"),
+    (lambda s: wd.Simulation(s, capacity=1.5), r"capacity=1.5"),
+    (lambda s: wd.Simulation(s, capacity=0), r"capacity=0"),
+    (lambda s: wd.Motion(linear_velocity=(1, 0)), r"Motion: linear_velocity"),
+    (lambda s: wd.Motion(start=1.0, stop=0.5), r"Motion: stop=0.5"),
+    (lambda s: wd.Simulation(s, max_wall_triangles=0), r"max_wall_triangles=0"),
+    (lambda s: wd.Simulation(s, wall_loads="yes"), r"wall_loads='yes'"),
+])
+def test_bad_arguments_name_the_parameter(make, text):
+    s = wd.Scene()
+    s.add_spheres([[0.0, 0.0, 0.01]], 0.002, A)
+    with pytest.raises((ValueError, TypeError), match=text):
+        make(s)
