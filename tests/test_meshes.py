@@ -174,3 +174,17 @@ def test_a_run_with_a_moving_mesh_resumes_bit_for_bit(tmp_path):
             np.testing.assert_array_equal(end[key], whole2.get(name))
         np.testing.assert_array_equal(end["loads"], whole2.wall_loads()[0]["mean_force"])
     assert not np.array_equal(whole.get("positions")[:5], whole2.get("positions")[:5])  # the change mattered
+
+
+def test_too_many_triangles_near_a_sphere_is_an_error_naming_the_option():
+    from warp_dem.scenes.equipment import round_gate
+
+    s = wd.Scene()
+    s.add_mesh(*round_gate(0.01, sides=48))  # 48 triangles meet under the sphere
+    s.add_spheres([[0.0, 0.0, 0.0025]], 0.002, MAT)
+    with pytest.raises(wd.SimulationError, match=r"48 mesh triangles within reach.*max_wall_triangles=32") as err:
+        wd.Simulation(s, check_every=10)
+    assert "overflow" in err.value.causes
+    sim = wd.Simulation(s, check_every=10, max_wall_triangles=64)  # enough slots: it rests on the disc
+    sim.step(2000)
+    assert abs(sim.get("positions")[0, 2] - 0.002) < 1e-4
