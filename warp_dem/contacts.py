@@ -296,10 +296,15 @@ class Contacts:
         self.mesh_key = wp.zeros(max(n * kh, 1), dtype=wp.int32, device=dev)  # (N*K_H,) 1 + surface id, 0: empty
         self.mesh_history = wp.zeros(max(n * kh if f.friction else 1, 1), dtype=f.vec3, device=dev)  # (N*K_H,) m
         self.mesh_rolling = wp.zeros(max(n * kh if f.rolling_history else 1, 1), dtype=f.vec3, device=dev)  # N m
+        # (N*M,) m: each sphere's centre in each mesh's frame at the last build, where a mesh moves: the list
+        # is rebuilt once a sphere has moved half the skin relative to a mesh (integrate.py)
+        self.mesh_count = len(model.mesh_reach)
+        km = self.mesh_count if f.meshes and f.moving_walls else 0
+        self.position_in_mesh = wp.zeros(max(n * km, 1), dtype=f.vec3, device=dev)
         if f.meshes:
             from .physics.meshes import make_candidates_kernel
 
-            self._candidates = make_candidates_kernel(f.scalar)
+            self._candidates = make_candidates_kernel(f.scalar, f.moving_walls)
 
     def size_grid(self, positions_np: np.ndarray, dims: tuple | None = None) -> None:
         """Size the hash grid to the points' extent (or to ``dims``, as a restored run had it)."""
@@ -333,7 +338,7 @@ class Contacts:
                       inputs=[m.particle_radius, m.mesh_id, m.mesh_first_triangle, m.mesh_vertices, m.mesh_triangles,
                               s(self.skin), positions, wl.rotation, wl.translation, m.num_planes,
                               self.triangle_capacity],
-                      outputs=[self.candidate_count, self.candidate_triangle, status])
+                      outputs=[self.candidate_count, self.candidate_triangle, self.position_in_mesh, status])
 
     def listed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Host copies of the listed pairs: (mask (N,K) of the used slots, owner (P,), partner (P,)) in
@@ -362,6 +367,7 @@ class Contacts:
         """The wall arrays with ``width`` entries per particle slot (moved by ``reorder``)."""
         return ((self.wall_history, p), (self.wall_rolling, p), (self.wall_touching, 1), (self.candidate_count, 1),
                 (self.candidate_triangle, self.triangle_capacity), (self.mesh_key, self.MESH_CONTACTS),
+                (self.position_in_mesh, self.mesh_count),
                 (self.mesh_history, self.MESH_CONTACTS), (self.mesh_rolling, self.MESH_CONTACTS))
 
     def reorder(self, perm: np.ndarray, status: wp.array, active: int | None = None) -> None:
@@ -424,5 +430,5 @@ class Contacts:
         arrays = [self.neighbor_count, self.neighbor_partner, self.contact_history, self.position_at_build,
                   self.wall_history, self.contact_rolling, self.wall_rolling, self.wall_touching, self.cell_position,
                   self.cell_particle, self.cell_first, self.candidate_count, self.candidate_triangle, self.mesh_key,
-                  self.mesh_history, self.mesh_rolling]
+                  self.mesh_history, self.mesh_rolling, self.position_in_mesh]
         return sum(a.capacity for a in arrays)

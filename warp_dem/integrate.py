@@ -23,8 +23,8 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
                           moving_meshes: bool = False):
     """``leaving``: the scene has a domain or outlets; a drift that takes a centre out of the domain box
     or into an outlet box raises status[LEAVING] (the host removes the sphere at the next check).
-    ``moving_meshes``: a mesh wall moves, so the list is rebuilt once a sphere's travel plus the
-    farthest any mesh point can have moved since the last build exceeds skin/2."""
+    ``moving_meshes``: a mesh wall moves, so the list is also rebuilt once a sphere has moved more than
+    skin/2 relative to a mesh, in the mesh's own frame (where its candidate triangles were found)."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     quat = wp.quatd if scalar == wp.float64 else wp.quat
 
@@ -34,6 +34,10 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
         particle_inv_inertia: wp.array(dtype=scalar),  # (N,) 1/(kg m^2)
         gravity: wp.array(dtype=vec3),  # (1,) m/s^2 (an array: set_gravity changes it between steps)
         wall_speed: wp.array(dtype=scalar),  # (1,) m/s, the fastest a mesh point moves (moving_meshes)
+        wall_rotation: wp.array(dtype=quat),  # (W,) the walls' poses (of the previous step here)
+        wall_translation: wp.array(dtype=vec3),  # (W,) m
+        num_planes: int,
+        position_in_mesh: wp.array(dtype=vec3),  # (N*M,) m, centres in each mesh's frame at the last build
         kick_dt: scalar,  # s
         drift_dt: scalar,  # s; 0 for a closing half kick
         half_skin_sq: scalar,  # (skin/2)^2 [m^2]: moving further than this triggers a rebuild
@@ -90,13 +94,18 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
                 orientations[i] = wp.normalize(dq * q)
             forces[i] = vec3(zero, zero, zero)
             torques[i] = vec3(zero, zero, zero)
-            if wp.static(moving_meshes):
-                # (the step count may be read before or after thread 0 adds this step: one step more)
-                travel = wall_speed[0] * scalar(status[dg.STEP] + 1 - status[dg.BUILD_STEP]) * drift_dt
-                if (wp.length(x - position_at_build[i]) + travel) * (wp.length(x - position_at_build[i]) + travel) > half_skin_sq:
-                    status[dg.REBUILD] = 1
-            elif wp.length_sq(x - position_at_build[i]) > half_skin_sq:
+            if wp.length_sq(x - position_at_build[i]) > half_skin_sq:
                 status[dg.REBUILD] = 1
+            if wp.static(moving_meshes):
+                # the poses are those of the previous step: a mesh point has moved up to wall_speed dt since
+                meshes = position_in_mesh.shape[0] // positions.shape[0]
+                lag = wall_speed[0] * drift_dt
+                for m in range(meshes):
+                    k = num_planes + m
+                    p = wp.quat_rotate_inv(wall_rotation[k], x - wall_translation[k])
+                    moved = wp.length(p - position_in_mesh[i * meshes + m]) + lag
+                    if moved * moved > half_skin_sq:
+                        status[dg.REBUILD] = 1
             if wp.static(leaving):
                 gone = bool(False)
                 for ax in range(3):

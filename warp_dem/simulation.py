@@ -208,7 +208,8 @@ class Simulation:
         half_skin_sq = s((0.5 * self.skin) ** 2)
 
         def integrate_args(kick, drift):
-            return [m.particle_inv_mass, m.particle_inv_inertia, wl.gravity, wl.speed, s(kick), s(drift), half_skin_sq,
+            return [m.particle_inv_mass, m.particle_inv_inertia, wl.gravity, wl.speed, wl.rotation, wl.translation,
+                    m.num_planes, c.position_in_mesh, s(kick), s(drift), half_skin_sq,
                     s(0.5 * self.dt), c.position_at_build, st.forces, st.torques, st.positions, st.velocities,
                     st.angular_velocities, st.orientations, st.velocities_predicted,
                     st.angular_velocities_predicted, *self._domain, *self._outlets, wl.force, wl.torque, m.num_walls,

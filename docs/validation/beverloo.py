@@ -2,6 +2,7 @@
 
     python docs/validation/beverloo.py            # writes docs/validation/beverloo.json and prints a table
     python docs/validation/beverloo.py steady     # one orifice for longer: the rate while the fill drops
+    python docs/validation/beverloo.py square     # the same with square orifices of side D (beverloo_square.json)
 
 A flat-bottomed square silo (side 32 mm, planes) on a plate with a circular orifice of diameter D (a
 48-gon in a mesh), gated until the loose fill has settled, then opened
@@ -29,8 +30,8 @@ HALF, RADIUS, SPHERES = 0.016, 0.75e-3, 12000
 SIDES = (0.0075, 0.009, 0.0105)  # m, orifice diameters: D/d = 5, 6, 7; the silo is 3 D wide or more
 
 
-def discharge(side: float, settle: float = 0.4, window: float = 0.3) -> dict:
-    s, gate = silo_scene(spheres=SPHERES, orifice=side, half=HALF, radius=RADIUS, round_orifice=True)
+def discharge(side: float, settle: float = 0.4, window: float = 0.3, round_orifice: bool = True) -> dict:
+    s, gate = silo_scene(spheres=SPHERES, orifice=side, half=HALF, radius=RADIUS, round_orifice=round_orifice)
     sim = Simulation(s, check_every=200, max_wall_triangles=96)  # the gate is a fan of 48 triangles
     sim.step(int(settle / sim.dt) // 200 * 200)
     x, r = sim.get("positions"), sim.get("radii")
@@ -49,8 +50,8 @@ def discharge(side: float, settle: float = 0.4, window: float = 0.3) -> dict:
             "bulk_density": rho_b, "fill_height": height, "discharged": int(sim.stats()["removed"])}
 
 
-def main():
-    runs = [discharge(side) for side in SIDES]
+def main(round_orifice: bool = True):
+    runs = [discharge(side, round_orifice=round_orifice) for side in SIDES]
     d = 2 * RADIUS
     D = np.array([r["side"] for r in runs])
     W = np.array([r["rate"] for r in runs])
@@ -60,7 +61,9 @@ def main():
     k = -intercept / (slope * d)
     out = {"runs": runs, "C": float(C), "k": float(k), "bulk_density": rho_b, "C_range": [0.55, 0.65],
            "k_range": [1.2, 3.0]}
-    Path(__file__).with_name("beverloo.json").write_text(json.dumps(out, indent=1))
+    out["orifice"] = "round, diameter D" if round_orifice else "square, side D"
+    name = "beverloo.json" if round_orifice else "beverloo_square.json"
+    Path(__file__).with_name(name).write_text(json.dumps(out, indent=1))
     for r in runs:
         print(f"D = {1e3 * r['side']:.1f} mm (D/d = {r['side'] / d:.1f}): W = {1e3 * r['rate']:.2f} g/s, first/second "
               f"half {r['first_half'] / r['second_half']:.3f}, {r['discharged']} discharged, fill {1e3 * r['fill_height']:.0f} mm")
@@ -90,4 +93,5 @@ def steady(side: float = 0.0105, window: float = 1.2, parts: int = 4):
 if __name__ == "__main__":
     import sys
 
-    steady() if sys.argv[1:] == ["steady"] else main()
+    {"steady": steady, "square": lambda: main(round_orifice=False)}.get(sys.argv[1] if sys.argv[1:] else "",
+                                                                         main)()

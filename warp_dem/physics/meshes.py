@@ -75,7 +75,9 @@ def make_closest_point(scalar):
 
 
 @functools.cache
-def make_candidates_kernel(scalar):
+def make_candidates_kernel(scalar, moving: bool = False):
+    """``moving``: a mesh moves, so each sphere's centre in each mesh's frame is kept for the rebuild
+    trigger."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     quat = wp.quatd if scalar == wp.float64 else wp.quat
     closest = make_closest_point(scalar)
@@ -98,6 +100,7 @@ def make_candidates_kernel(scalar):
         # Out:
         candidate_count: wp.array(dtype=wp.int32),  # (N,)
         candidate_triangle: wp.array(dtype=wp.int32),  # (N*K_T,) global triangle index
+        position_in_mesh: wp.array(dtype=vec3),  # (N*M,) m, the centre in each mesh's frame at this build
         status: wp.array(dtype=wp.int32),
     ):
         i = wp.tid()
@@ -109,6 +112,8 @@ def make_candidates_kernel(scalar):
             w = num_planes + m
             q = wall_rotation[w]
             p = wp.quat_rotate_inv(q, positions[i] - wall_translation[w])  # into the mesh's frame
+            if wp.static(moving):
+                position_in_mesh[i * mesh_id.shape[0] + m] = p
             pad = r * scalar(1.0001) + scalar(1e-7)  # the BVH is float32: a margin for its rounding
             lo = wp.vec3(float(p[0] - pad), float(p[1] - pad), float(p[2] - pad))
             hi = wp.vec3(float(p[0] + pad), float(p[1] + pad), float(p[2] + pad))
