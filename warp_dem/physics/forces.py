@@ -18,6 +18,27 @@ from .walls import make_wall_geometry, make_wall_load
 
 
 @functools.cache
+def make_particle_motion(vec3, predicted: bool = False):
+    """Return ``particle_motion(i, velocities, angular_velocities, velocities_predicted,
+    angular_velocities_predicted) -> (v, w, v_damp, w_damp)``: sphere i's velocities, and those its
+    dashpots see (the predicted full-step ones with "verlet_predicted", else the same)."""
+
+    @wp.func
+    def particle_motion(i: int, velocities: wp.array(dtype=vec3), angular_velocities: wp.array(dtype=vec3),
+                        velocities_predicted: wp.array(dtype=vec3), angular_velocities_predicted: wp.array(dtype=vec3)):
+        v = velocities[i]
+        w = angular_velocities[i]
+        v_d = v
+        w_d = w
+        if wp.static(predicted):
+            v_d = velocities_predicted[i]
+            w_d = angular_velocities_predicted[i]
+        return v, w, v_d, w_d
+
+    return particle_motion
+
+
+@functools.cache
 def make_force_kernel(features: Features, predicted: bool = False):
     """``predicted``: the dashpots see the predicted full-step velocities ("verlet_predicted")."""
     scalar, vec3, pvec = features.scalar, features.vec3, features.pair_constants
@@ -30,6 +51,7 @@ def make_force_kernel(features: Features, predicted: bool = False):
     spring = features.rolling_history  # the rolling model keeps a spring per contact (epsd2)
     rolling_law = make_rolling_law(scalar, features.rolling or "cdt")
     add_wall_load = make_wall_load(scalar, moving, features.wall_loads)
+    particle_motion = make_particle_motion(vec3, predicted)
     contact_point = moving or features.wall_loads
 
     @wp.kernel(module="unique")
@@ -77,13 +99,8 @@ def make_force_kernel(features: Features, predicted: bool = False):
         zero = scalar(0.0)
         xi_zero = vec3(zero, zero, zero)
         x = positions[i]
-        v = velocities[i]
-        w = angular_velocities[i]
-        v_d = v
-        w_d = w
-        if wp.static(predicted):
-            v_d = velocities_predicted[i]
-            w_d = angular_velocities_predicted[i]
+        v, w, v_d, w_d = particle_motion(i, velocities, angular_velocities, velocities_predicted,
+                                         angular_velocities_predicted)
         ri = particle_radius[i]
         mi = particle_mass[i]
         row = particle_material[i] * num_materials

@@ -153,6 +153,9 @@ def make_mesh_force_kernel(features, predicted: bool = False):
     wall_geometry = make_wall_geometry(scalar)
     rolling_law = make_rolling_law(scalar, features.rolling or "cdt")
     add_wall_load = make_wall_load(scalar, moving, features.wall_loads)
+    from .forces import make_particle_motion
+
+    particle_motion = make_particle_motion(vec3, predicted)
 
     @wp.kernel(module="unique")
     def mesh_forces(
@@ -194,7 +197,7 @@ def make_mesh_force_kernel(features, predicted: bool = False):
         # Out:
         forces: wp.array(dtype=vec3),  # (N,) N, accumulated
         torques: wp.array(dtype=vec3),  # (N,) N m
-        wall_force: wp.array(dtype=wp.vec3d),  # (2W,) N on each wall: this step [0, W), block sum [W, 2W)
+        wall_force: wp.array(dtype=wp.vec3d),  # (2W,) N on each wall: this pass [0, W), the block's sum [W, 2W)
         wall_torque: wp.array(dtype=wp.vec3d),  # (2W,) N m about the wall's origin
         wall_work: wp.array(dtype=wp.float64),  # (1,) J done on the spheres by moving walls
         status: wp.array(dtype=wp.int32),
@@ -205,13 +208,8 @@ def make_mesh_force_kernel(features, predicted: bool = False):
         zero = scalar(0.0)
         vzero = vec3(zero, zero, zero)
         x = positions[i]
-        v = velocities[i]
-        w = angular_velocities[i]
-        v_d = v
-        w_d = w
-        if wp.static(predicted):
-            v_d = velocities_predicted[i]
-            w_d = angular_velocities_predicted[i]
+        v, w, v_d, w_d = particle_motion(i, velocities, angular_velocities, velocities_predicted,
+                                         angular_velocities_predicted)
         ri = particle_radius[i]
         mi = particle_mass[i]
         nc = wp.min(candidate_count[i], candidate_capacity)
