@@ -15,15 +15,17 @@ import silo_discharge  # noqa: E402
 
 def test_drum_torques_balance_gravity_on_the_bed():
     """Steady rolling: the torques the spheres put on the shell and the end plates about the axis add up
-    to the moment of the bed's weight, M g x_com (angular momentum balance), over the averaging window."""
+    to the moment of the bed's weight, M g x_com (angular momentum balance), averaged over 10 blocks
+    (the bed's angular momentum fluctuates from block to block; its mean rate of change is zero)."""
     sim, theta, torque = rotating_drum.run(spheres=400, omega=3.0, duration=0.5, settle=0.3)
     assert 5.0 < theta < 45.0 and torque > 0.0
-    x = sim.get("positions")
     m = sim.model.mass_np[:sim.num_active]
-    loads = sim.wall_loads()
-    total = sum(load["mean_torque"][1] for load in loads)
-    moment = float(np.sum(m * x[:, 0])) * 9.81
-    assert abs(total - moment) < 0.1 * abs(moment)  # one block's mean: 10 %
+    walls, moments = [], []
+    for _ in range(10):
+        sim.step(500)
+        walls.append(sum(load["mean_torque"][1] for load in sim.wall_loads()))
+        moments.append(float(np.sum(m * sim.get("positions")[:, 0])) * 9.81)
+    assert abs(np.mean(walls) - np.mean(moments)) < 0.05 * abs(np.mean(moments))
 
 
 def test_silo_discharges_through_its_orifice():

@@ -14,7 +14,7 @@ from ..model import Features
 from .constants import contact_geometry_struct
 from .hertz_mindlin import make_contact_law
 from .rolling import make_rolling_law
-from .walls import make_wall_geometry, make_wall_load
+from .walls import make_wall_contact, make_wall_load
 
 
 @functools.cache
@@ -45,8 +45,8 @@ def make_force_kernel(features: Features, predicted: bool = False):
     friction, walls, moving = features.friction, features.walls, features.moving_walls
     single = features.single_material
     contact_law = make_contact_law(scalar, friction, features.damping)
-    wall_geometry = make_wall_geometry(scalar)
     geometry = contact_geometry_struct(scalar)
+    wall_contact = make_wall_contact(scalar, friction, features.damping, features.rolling)
     rolling = bool(features.rolling)
     spring = features.rolling_history  # the rolling model keeps a spring per contact (epsd2)
     rolling_law = make_rolling_law(scalar, features.rolling or "cdt")
@@ -213,32 +213,20 @@ def make_force_kernel(features: Features, predicted: bool = False):
                     w_wall = wall_spin[p]
                     v_wall = (wall_velocity[p] + wp.cross(w_wall, c_p - wall_origin[p]) + sv
                               - wp.dot(sv, plane_normal[p]) * plane_normal[p])
+                mw_old = xi_zero
+                if wp.static(spring):
+                    mw_old = wall_rolling[h]
                 # (touching: the same expression as the test above, so the overlap is > 0)
-                gw = wall_geometry(x, ri, mi, v - v_wall, w, v_d - v_wall, w_d, plane_point[p], plane_normal[p])
-                overlap = gw.overlap
-                n = gw.normal
-                f_n, f_t, xi = contact_law(gw, cw, xw_old, v_ref, dt)
+                overlap = ri - wp.dot(x - plane_point[p], plane_normal[p])
+                fw, tw, m_w, xi, m_hist = wall_contact(i, x, ri, mi, v, w, v_d, w_d, v_wall, w_wall, plane_point[p],
+                                                       plane_normal[p], overlap, cw, xw_old, mw_old, v_ref, dt,
+                                                       max_overlap, status)
                 if wp.static(friction):
                     wall_history[h] = xi
-                if overlap > ri:
-                    wp.atomic_max(status, dg.WALL_PARTICLE, i + 1)
-                    wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
-                elif overlap > max_overlap * ri:
-                    wp.atomic_max(status, dg.OVERLAP_PARTICLE, i + 1)
-                    wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
-                fw = f_t - f_n * n
+                if wp.static(spring):
+                    wall_rolling[h] = m_hist
                 f_i = f_i + fw
-                if wp.static(friction):
-                    t_i = t_i + ri * wp.cross(n, f_t)
-                m_w = xi_zero
-                if wp.static(rolling):
-                    mw_old = xi_zero
-                    if wp.static(spring):
-                        mw_old = wall_rolling[h]
-                    m_w, m_hist = rolling_law(n, overlap, w - w_wall, mw_old, ri, cw.shear, f_n, cw.rolling_friction, dt)
-                    if wp.static(spring):
-                        wall_rolling[h] = m_hist
-                    t_i = t_i + m_w
+                t_i = t_i + tw
                 # the reaction on the plane: -fw at c, and the rolling couple; torque about its origin
                 if wp.static(contact_point):
                     add_wall_load(wall_force, wall_torque, wall_work, p, num_walls, fw, c_p - wall_origin[p], m_w,

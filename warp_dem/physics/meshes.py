@@ -140,18 +140,14 @@ def make_candidates_kernel(scalar, moving: bool = False):
 def make_mesh_force_kernel(features, predicted: bool = False):
     """The sphere-mesh contact pass: for each sphere, its contacts (one per smooth surface, see the module
     docstring), each through the plane law at its closest point, with the wall's velocity there."""
-    from .hertz_mindlin import make_contact_law
-    from .rolling import make_rolling_law
-    from .walls import make_wall_geometry, make_wall_load
+    from .walls import make_wall_contact, make_wall_load
 
     scalar, vec3, pvec = features.scalar, features.vec3, features.pair_constants
     quat = features.quat
     friction, spring, rolling = features.friction, features.rolling_history, bool(features.rolling)
     moving = features.moving_walls
     closest = make_closest_point(scalar)
-    contact_law = make_contact_law(scalar, friction, features.damping)
-    wall_geometry = make_wall_geometry(scalar)
-    rolling_law = make_rolling_law(scalar, features.rolling or "cdt")
+    wall_contact = make_wall_contact(scalar, friction, features.damping, features.rolling)
     add_wall_load = make_wall_load(scalar, moving, features.wall_loads)
     from .forces import make_particle_motion
 
@@ -297,32 +293,16 @@ def make_mesh_force_kernel(features, predicted: bool = False):
             xi_old = vzero
             if wp.static(friction):
                 xi_old = mesh_history[h]
-            g = wall_geometry(x, ri, mi, v - v_wall, w, v_d - v_wall, w_d, c, nrm)
-            g.overlap = overlap  # R - |d| > 0 (R - d . d/|d| may round below it)
-            ov = overlap
-            n = g.normal
-            f_n, f_t, xi = contact_law(g, cw, xi_old, v_ref, dt)
+            m_old = vzero
+            if wp.static(spring):
+                m_old = mesh_rolling[h]
+            # the overlap R - |d| > 0 as tested (R - d . d/|d| may round below it)
+            f, tq, m_r, xi, m_hist = wall_contact(i, x, ri, mi, v, w, v_d, w_d, v_wall, w_wall, c, nrm, overlap, cw,
+                                                  xi_old, m_old, v_ref, dt, max_overlap, status)
             if wp.static(friction):
                 mesh_history[h] = xi
-            if overlap > ri:
-                wp.atomic_max(status, dg.WALL_PARTICLE, i + 1)
-                wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
-            elif overlap > max_overlap * ri:
-                wp.atomic_max(status, dg.OVERLAP_PARTICLE, i + 1)
-                wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
-            f = f_t - f_n * n
-            tq = vzero
-            m_r = vzero
-            if wp.static(friction):
-                tq = ri * wp.cross(n, f_t)
-            if wp.static(rolling):
-                m_old = vzero
-                if wp.static(spring):
-                    m_old = mesh_rolling[h]
-                m_r, m_hist = rolling_law(n, ov, w - w_wall, m_old, ri, cw.shear, f_n, cw.rolling_friction, dt)
-                if wp.static(spring):
-                    mesh_rolling[h] = m_hist
-                tq = tq + m_r
+            if wp.static(spring):
+                mesh_rolling[h] = m_hist
             f_i = f_i + f
             t_i = t_i + tq
             # the reaction on the wall (-f at c, and the rolling couple), its torque about the wall's origin

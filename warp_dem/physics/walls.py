@@ -137,3 +137,54 @@ def make_wall_geometry(scalar=wp.float32):
         return g
 
     return wall_geometry
+
+
+@functools.cache
+def make_wall_contact(scalar=wp.float32, friction: bool = True, damping: str = "restitution", rolling: str = "",
+                      max_overlap_check: bool = True):
+    """Return ``wall_contact(i, x, radius, mass, v, w, v_damp, w_damp, v_wall, w_wall, point, normal,
+    overlap, c, xi, m_old, v_ref, dt, max_overlap, status) -> (f, torque, couple, xi_new, m_new)``: one
+    sphere-wall contact, the same for planes and mesh triangles. The tangent plane through ``point`` with
+    unit ``normal`` (towards the sphere) at ``overlap`` (> 0); the wall moves at ``v_wall`` there and
+    spins at ``w_wall``; ``c``: the pair's PairConstants; ``xi``, ``m_old``: the contact's tangential and
+    rolling springs. Returns the force and torque on the sphere, the rolling couple alone (for the wall's
+    load) and the new springs; raises the wall and overlap flags of ``status``."""
+    from .. import diagnostics as dg
+    from .constants import pair_constants_struct
+    from .hertz_mindlin import make_contact_law
+    from .rolling import make_rolling_law
+
+    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
+    constants = pair_constants_struct(scalar)
+    contact_law = make_contact_law(scalar, friction, damping)
+    wall_geometry = make_wall_geometry(scalar)
+    rolling_law = make_rolling_law(scalar, rolling or "cdt")
+    rolls = bool(rolling)
+
+    @wp.func
+    def wall_contact(i: int, x: vec3, radius: scalar, mass: scalar, v: vec3, w: vec3, v_damp: vec3, w_damp: vec3,
+                     v_wall: vec3, w_wall: vec3, point: vec3, normal: vec3, overlap: scalar, c: constants, xi: vec3,
+                     m_old: vec3, v_ref: scalar, dt: scalar, max_overlap: scalar, status: wp.array(dtype=wp.int32)):
+        zero = scalar(0.0)
+        g = wall_geometry(x, radius, mass, v - v_wall, w, v_damp - v_wall, w_damp, point, normal)
+        g.overlap = overlap
+        f_n, f_t, xi_new = contact_law(g, c, xi, v_ref, dt)
+        if overlap > radius:
+            wp.atomic_max(status, dg.WALL_PARTICLE, i + 1)
+            wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
+        elif overlap > max_overlap * radius:
+            wp.atomic_max(status, dg.OVERLAP_PARTICLE, i + 1)
+            wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
+        f = f_t - f_n * g.normal
+        torque = vec3(zero, zero, zero)
+        couple = vec3(zero, zero, zero)
+        m_new = vec3(zero, zero, zero)
+        if wp.static(friction):
+            torque = radius * wp.cross(g.normal, f_t)
+        if wp.static(rolls):
+            couple, m_new = rolling_law(g.normal, overlap, w - w_wall, m_old, radius, c.shear, f_n,
+                                        c.rolling_friction, dt)
+            torque = torque + couple
+        return f, torque, couple, xi_new, m_new
+
+    return wall_contact
