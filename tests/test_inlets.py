@@ -88,7 +88,6 @@ def test_outlet_and_domain_remove_by_id_and_the_mass_balances():
     x = sim.get("positions")
     inside = (x[:, 0] <= 0.0) & (x[:, 2] >= 0.07) & (x[:, 2] <= 0.1)
     assert not inside.any() or sim.status.numpy()[wd.diagnostics.LEAVING]  # flagged, removed at the next check
-    # the removed spheres had all crossed the outlet's box: none of them came from the far side
     assert len(sim.get("positions")) == sim.num_active
 
 

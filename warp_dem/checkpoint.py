@@ -26,7 +26,8 @@ from .options import Options
 from .scene import Scene
 
 FORMAT = "warp_dem checkpoint"
-VERSION = 3  # 2: capacity, inlets, outlets, domain, removed particles; 3: meshes, wall motion, gravity
+VERSION = 4  # 2: capacity, inlets, outlets, domain, removed particles; 3: meshes, wall motion, gravity;
+# 4: the status word lost its unused build-step slot
 _MATERIAL_FIELDS = ("density", "youngs_modulus", "poisson_ratio", "restitution", "friction", "static_friction",
                     "rolling_friction")
 #: per-particle state arrays, saved by id; the predicted velocities exist only with "verlet_predicted"

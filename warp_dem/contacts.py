@@ -141,7 +141,6 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
             if i == 0:
                 status[dg.REBUILD] = 0
                 status[dg.REBUILDS] = status[dg.REBUILDS] + 1
-                status[dg.BUILD_STEP] = status[dg.STEP]
             return
         x = positions[i]
         ri = particle_radius[i]
@@ -221,7 +220,6 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
         if i == 0:
             status[dg.REBUILD] = 0
             status[dg.REBUILDS] = status[dg.REBUILDS] + 1
-            status[dg.BUILD_STEP] = status[dg.STEP]
 
     return build_neighbors
 

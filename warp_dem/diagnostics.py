@@ -25,10 +25,9 @@ TUNNEL_PARTNER = 11  # 1 + that partner
 STRIDE_PARTICLE = 12  # 1 + a particle that moves more than its own radius in one step
 ACTIVE = 13  # number of active particles: storage slots [0, ACTIVE) (written by the host, read by every kernel)
 LEAVING = 14  # 1: some particle's centre left the domain or entered an outlet (removed at the next check)
-BUILD_STEP = 15  # the step count at the last neighbour-list build
-WALL_OVERFLOW_COUNT = 16  # most mesh-wall candidates or contacts seen beyond their slots
-WALL_OVERFLOW_PARTICLE = 17  # 1 + a particle whose mesh-wall slots overflowed
-SIZE = 18
+WALL_OVERFLOW_COUNT = 15  # most mesh-wall candidates or contacts seen beyond their slots
+WALL_OVERFLOW_PARTICLE = 16  # 1 + a particle whose mesh-wall slots overflowed
+SIZE = 17
 NO_STEP = 2**31 - 1
 
 

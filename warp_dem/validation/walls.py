@@ -81,7 +81,7 @@ def edge_corner(precision: str = "float64", quick: bool = False):
     for what, point, direction in (("edge", (0.01, 0.02, 0.02), (0, 1, 1)), ("corner", (0.02, 0.02, 0.02), (1, 1, 1))):
         name = f"walls.{what}_impact"
         e, off, most = _impact(point, direction, precision)
-        rows += [check(name, "restitution along the normal", e, MAT.restitution, 0.04),
+        rows += [check(name, "restitution along the normal", e, MAT.restitution, 0.02),
                  check(name, "velocity off the normal / v0", off, 0.0, 1e-6, "abs"),
                  check(name, "contact records at once", most, 1, 0.0, "abs")]
     return rows, {}
