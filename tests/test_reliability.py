@@ -309,3 +309,21 @@ def test_no_cuda_warning_on_a_machine_without_cuda_unless_cuda_is_asked_for(tmp_
                          timeout=300)
     assert run.returncode == 0, run.stderr
     assert "CUDA" not in run.stderr, run.stderr
+
+
+@pytest.mark.parametrize("field", ["positions", "velocities", "angular_velocities"])
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_a_non_finite_component_of_any_field_stops_the_run_naming_the_sphere(field, bad):
+    """The integrator tests one sum x + v + w for finiteness; any NaN or inf in any component of any of
+    the three must still stop the run, naming the sphere by its id."""
+    scene = wd.Scene(gravity=(0.0, 0.0, 0.0))
+    scene.add_spheres([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.2, 0.0, 0.0]], R, STEEL)
+    sim = wd.Simulation(scene, dt=1e-6, check_every=5)
+    arr = getattr(sim.state, field)
+    values = arr.numpy()
+    k = int(np.flatnonzero(sim.state.particle_id.numpy() == 1)[0])  # storage slot of id 1
+    values[k, 1] = bad
+    arr.assign(values)
+    with pytest.raises(wd.SimulationError) as err:
+        sim.step(5)
+    assert "non-finite" in err.value.causes and set(err.value.particles) == {1}  # (an inf speed also tunnels)
