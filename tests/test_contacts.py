@@ -407,28 +407,28 @@ def _wall_slide(extra_planes, rolling_friction):
 
 @pytest.mark.parametrize("rolling_friction", [0.0, 0.2], ids=["tangential", "tangential+rolling"])
 def test_wall_history_is_cleared_after_separation_for_any_plane_index(rolling_friction):
-    """The force pass reads a plane's spring only while the sphere's touching bit is set (planes
-    0-31) or always (plane 32 on): both paths load the spring in contact and clear it when the sphere
-    is lifted off, with the same trajectory."""
+    """A plane's springs live in the sphere's wall slots under the key 1 + the plane's index, for any
+    index (here 0 and 33): they load in contact and are cleared, key and springs, when the sphere is
+    lifted off, with the same trajectory."""
     runs = {}
     for extra in (0, 33):
         sim, floor = _wall_slide(extra, rolling_friction)
         c = sim.contacts
         sim.step(40)
-        assert np.linalg.norm(c.wall_history.numpy()[floor]) > 1e-9  # sliding: the spring is loaded
+        slots = np.flatnonzero(c.wall_key.numpy()[:c.wall_contacts])  # particle 0's slots in use
+        assert slots.size == 1 and c.wall_key.numpy()[slots[0]] == floor + 1
+        assert np.linalg.norm(c.wall_history.numpy()[slots[0]]) > 1e-9  # sliding: the spring is loaded
         if sim.model.features.rolling_history:
-            assert np.linalg.norm(c.wall_rolling.numpy()[floor]) > 0
-        if floor < 32:
-            assert c.wall_touching.numpy()[0] == 1 << floor
+            assert np.linalg.norm(c.wall_rolling.numpy()[slots[0]]) > 0
         x = sim.state.positions.numpy()
         runs[extra] = x.copy()
         x[0, 2] = 3.0 * R3  # lifted off mid-contact: the spring must not survive to the next touch
         sim.state.positions.assign(x)
         sim.step(1)
-        assert np.all(c.wall_history.numpy()[floor] == 0.0)
-        assert np.all(c.wall_rolling.numpy()[floor if sim.model.features.rolling_history else 0] == 0.0)
-        assert c.wall_touching.numpy()[0] == 0
-    assert np.array_equal(runs[0], runs[33])  # the same arithmetic: the bits decide nothing physical
+        assert np.all(c.wall_key.numpy() == 0)
+        assert np.all(c.wall_history.numpy() == 0.0)
+        assert np.all(c.wall_rolling.numpy() == 0.0)
+    assert np.array_equal(runs[0], runs[33])  # the same arithmetic: the index decides nothing physical
 
 
 def test_grid_order_mismatch_is_an_error_not_missed_neighbours():

@@ -19,7 +19,7 @@ def test_a_sphere_on_a_shared_edge_rests_on_one_contact():
     sim = wd.Simulation(s, check_every=100, precision="float64")
     sim.step(20_000)
     m = sim.model.mass_np[0]
-    assert np.count_nonzero(sim.contacts.mesh_key.numpy()[:4]) == 1
+    assert np.count_nonzero(sim.contacts.wall_key.numpy()[:4]) == 1
     assert abs(sim.wall_loads()[0]["mean_force"][2] + m * G) < 1e-6 * m * G  # the wall carries mg, once
 
 

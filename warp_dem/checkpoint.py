@@ -26,8 +26,9 @@ from .options import Options
 from .scene import Scene
 
 FORMAT = "warp_dem checkpoint"
-VERSION = 4  # 2: capacity, inlets, outlets, domain, removed particles; 3: meshes, wall motion, gravity;
-# 4: the status word lost its unused build-step slot
+VERSION = 5  # 2: capacity, inlets, outlets, domain, removed particles; 3: meshes, wall motion, gravity;
+# 4: the status word lost its unused build-step slot; 5: plane and mesh springs in one keyed table
+# (wall_key, wall_history, wall_rolling), a wall-contact overflow slot in the status word
 _MATERIAL_FIELDS = ("density", "youngs_modulus", "poisson_ratio", "restitution", "friction", "static_friction",
                     "rolling_friction")
 #: per-particle state arrays, saved by id; the predicted velocities exist only with "verlet_predicted"
@@ -75,7 +76,7 @@ def save(sim, path, internals: dict) -> None:
         x = getattr(c, name).numpy()
         if len(x) == n * k:
             data[name] = x.reshape(n, k, 3)[listed]
-    # every per-particle wall array (plane springs, mesh candidates, mesh springs keyed by surface), by id
+    # every per-particle wall array (springs keyed by surface, mesh candidates), by id
     for name, width in _wall_arrays(sim):
         data[name] = by_id(getattr(c, name).numpy().reshape(n, -1))
     # the walls: planes and meshes as added (positions at t = 0), their motion as it is now
@@ -94,7 +95,7 @@ def _wall_arrays(sim):
     """(name, width) of the contacts' per-particle wall arrays that this simulation keeps."""
     c, n = sim.contacts, sim.model.capacity
     names = {id(a): name for name, a in vars(c).items() if isinstance(a, wp.array)}
-    return [(names[id(a)], w) for a, w in c._per_particle(max(sim.model.num_planes, 1)) if w and len(a) == n * w]
+    return [(names[id(a)], w) for a, w in c._per_particle() if w and len(a) == n * w]
 
 
 def _wall_meta(wall, sc) -> dict:

@@ -256,9 +256,6 @@ def spatial_order(positions_np: np.ndarray, cell: float, device) -> np.ndarray:
 class Contacts:
     """Neighbour slots and tangential histories (pairs and walls) of a model."""
 
-    #: mesh-wall history slots per sphere: the smooth surfaces it can touch at once
-    MESH_CONTACTS = 4
-
     def __init__(self, model: Model, skin: float, capacity: int, dt: float, max_overlap: float,
                  triangle_capacity: int = 32, walls=None):
         f, n, dev = model.features, model.capacity, model.device
@@ -272,28 +269,31 @@ class Contacts:
         nr = n * k if f.rolling_history else 1
         self.contact_rolling = wp.zeros(nr, dtype=f.vec3, device=dev)  # (N*K,) N m, rolling spring (epsd2)
         self.position_at_build = wp.zeros(n, dtype=f.vec3, device=dev)  # (N,) m
-        p = max(model.num_planes, 1)
-        self.wall_history = wp.zeros(n * p if f.friction else 1, dtype=f.vec3, device=dev)  # (N*P,) m, per sphere-plane
-        self.wall_rolling = wp.zeros(n * p if f.rolling_history else 1, dtype=f.vec3, device=dev)  # (N*P,) N m
-        # (N,) bit p set while sphere i touches plane p (p < 32): the planes whose history may need clearing
-        self.wall_touching = wp.zeros(n if f.walls and (f.friction or f.rolling_history) else 1, dtype=wp.int32,
-                                      device=dev)
+        # walls (planes and meshes): K_W contact records per sphere, written each step by the producers of
+        # physics/wall_contacts.py, and the contact history in K_W slots keyed by 1 + surface key (0: empty)
+        kw = self.wall_contacts = dg.WALL_CONTACTS if (f.walls or f.meshes) else 0
+        nw = max(n * kw, 1)
+        self.record_count = wp.zeros(max(n if kw else 1, 1), dtype=wp.int32, device=dev)  # (N,)
+        self.record_wall = wp.zeros(nw, dtype=wp.int32, device=dev)  # (N*K_W,) wall index
+        self.record_key = wp.zeros(nw, dtype=wp.int32, device=dev)  # (N*K_W,) surface: plane index, or P + group
+        self.record_normal = wp.zeros(nw, dtype=f.vec3, device=dev)  # (N*K_W,) unit, from the wall into the sphere
+        self.record_overlap = wp.zeros(nw, dtype=f.scalar, device=dev)  # (N*K_W,) m
+        hist = f.friction or f.rolling_history
+        self.wall_slots = wp.zeros(n if kw and hist else 1, dtype=wp.int32, device=dev)  # (N,) bit s: slot s in use
+        self.wall_key = wp.zeros(nw if hist else 1, dtype=wp.int32, device=dev)  # (N*K_W,) 1 + surface key
+        self.wall_history = wp.zeros(nw if f.friction else 1, dtype=f.vec3, device=dev)  # (N*K_W,) m
+        self.wall_rolling = wp.zeros(nw if f.rolling_history else 1, dtype=f.vec3, device=dev)  # (N*K_W,) N m
         self.cell = 2.0 * model.radius_max + self.skin
         self._sort_kernel = make_cell_kernel(f.scalar)
         self._kernel = make_build_kernel(f.scalar, f.friction, f.rolling_history)
         self.cell_position = wp.zeros(n, dtype=f.vec3, device=dev)  # (N,) m, positions in the grid's cell order
         self.cell_particle = wp.zeros(n, dtype=wp.int32, device=dev)  # (N,) particle index at each sorted position
         self.grid = self.cell_first = None
-        # mesh walls: candidate triangles of each sphere (K_T slots, from the BVH at each build) and the
-        # contact history of the smooth surfaces it touches (K_H slots keyed by 1 + surface id)
+        # mesh walls: candidate triangles of each sphere (K_T slots, from the BVH at each build)
         self.walls = walls  # physics.wall_motion.WallState: the walls' poses for the broad phase
         kt = self.triangle_capacity = int(triangle_capacity) if f.meshes else 0
-        kh = self.MESH_CONTACTS if f.meshes else 0
         self.candidate_count = wp.zeros(max(n if kt else 1, 1), dtype=wp.int32, device=dev)  # (N,)
         self.candidate_triangle = wp.zeros(max(n * kt, 1), dtype=wp.int32, device=dev)  # (N*K_T,) global triangle
-        self.mesh_key = wp.zeros(max(n * kh, 1), dtype=wp.int32, device=dev)  # (N*K_H,) 1 + surface id, 0: empty
-        self.mesh_history = wp.zeros(max(n * kh if f.friction else 1, 1), dtype=f.vec3, device=dev)  # (N*K_H,) m
-        self.mesh_rolling = wp.zeros(max(n * kh if f.rolling_history else 1, 1), dtype=f.vec3, device=dev)  # N m
         # (N*M,) m: each sphere's centre in each mesh's frame at the last build, where a mesh moves: the list
         # is rebuilt once a sphere has moved half the skin relative to a mesh (integrate.py)
         self.mesh_count = len(model.mesh_reach)
@@ -356,17 +356,17 @@ class Contacts:
         if hi <= lo:
             return
         self.neighbor_count[lo:hi].zero_()
-        p = max(self.model.num_planes, 1)
-        for springs, width in self._per_particle(p):
+        for springs, width in self._per_particle():
             if width and len(springs) == self.model.capacity * width:
                 springs[lo * width:hi * width].zero_()
 
-    def _per_particle(self, p):
-        """The wall arrays with ``width`` entries per particle slot (moved by ``reorder``)."""
-        return ((self.wall_history, p), (self.wall_rolling, p), (self.wall_touching, 1), (self.candidate_count, 1),
-                (self.candidate_triangle, self.triangle_capacity), (self.mesh_key, self.MESH_CONTACTS),
-                (self.position_in_mesh, self.mesh_count),
-                (self.mesh_history, self.MESH_CONTACTS), (self.mesh_rolling, self.MESH_CONTACTS))
+    def _per_particle(self):
+        """The wall arrays with ``width`` entries per particle slot (moved by ``reorder``; the records are
+        written afresh at every step, so they do not move)."""
+        kw = self.wall_contacts
+        return ((self.wall_slots, 1), (self.wall_key, kw), (self.wall_history, kw), (self.wall_rolling, kw),
+                (self.candidate_count, 1), (self.candidate_triangle, self.triangle_capacity),
+                (self.position_in_mesh, self.mesh_count))
 
     def reorder(self, perm: np.ndarray, status: wp.array, active: int | None = None) -> None:
         """Move the lists and springs to a new storage order (new slot s holds old slot ``perm[s]``), in
@@ -408,8 +408,7 @@ class Contacts:
                 new[flat] = (old * sign.astype(old.dtype))[keep][fits]
                 springs.assign(new)
         self.position_at_build.assign(np.ascontiguousarray(self.position_at_build.numpy()[perm]))
-        p = max(self.model.num_planes, 1)
-        for springs, width in self._per_particle(p):
+        for springs, width in self._per_particle():
             if width and len(springs) == n * width:
                 old = springs.numpy()
                 springs.assign(np.ascontiguousarray(old.reshape(n, width, -1)[perm].reshape(old.shape)))
@@ -426,7 +425,8 @@ class Contacts:
 
     def memory_bytes(self) -> int:
         arrays = [self.neighbor_count, self.neighbor_partner, self.contact_history, self.position_at_build,
-                  self.wall_history, self.contact_rolling, self.wall_rolling, self.wall_touching, self.cell_position,
-                  self.cell_particle, self.cell_first, self.candidate_count, self.candidate_triangle, self.mesh_key,
-                  self.mesh_history, self.mesh_rolling, self.position_in_mesh]
+                  self.contact_rolling, self.cell_position, self.cell_particle, self.cell_first,
+                  self.candidate_count, self.candidate_triangle, self.position_in_mesh, self.record_count,
+                  self.record_wall, self.record_key, self.record_normal, self.record_overlap, self.wall_slots,
+                  self.wall_key, self.wall_history, self.wall_rolling]
         return sum(a.capacity for a in arrays)

@@ -25,9 +25,11 @@ TUNNEL_PARTNER = 11  # 1 + that partner
 STRIDE_PARTICLE = 12  # 1 + a particle that moves more than its own radius in one step
 ACTIVE = 13  # number of active particles: storage slots [0, ACTIVE) (written by the host, read by every kernel)
 LEAVING = 14  # 1: some particle's centre left the domain or entered an outlet (removed at the next check)
-WALL_OVERFLOW_COUNT = 15  # most mesh-wall candidates or contacts seen beyond their slots
-WALL_OVERFLOW_PARTICLE = 16  # 1 + a particle whose mesh-wall slots overflowed
-SIZE = 17
+WALL_OVERFLOW_COUNT = 15  # most mesh-wall candidate triangles seen beyond their slots
+WALL_OVERFLOW_PARTICLE = 16  # 1 + a particle whose mesh-wall candidate or wall-contact slots overflowed
+WALL_CONTACT_COUNT = 17  # most wall surfaces one sphere touched at once, beyond its wall-contact slots
+SIZE = 18
+WALL_CONTACTS = 4  # K_W: wall-contact records (and history slots) per sphere: a box corner needs 3
 NO_STEP = 2**31 - 1
 
 
@@ -100,10 +102,16 @@ def check(status: np.ndarray, capacity: int, dt: float, rayleigh_time: float, ma
     if status[WALL_OVERFLOW_COUNT]:
         p = who(WALL_OVERFLOW_PARTICLE)
         raise SimulationError(f"mesh-wall capacity exceeded: particle {p} has {status[WALL_OVERFLOW_COUNT]} mesh "
-                              f"triangles within reach of it but max_wall_triangles={wall_capacity} (or touches more "
-                              "than 4 smooth surfaces at once); raise Simulation(..., max_wall_triangles=), or "
-                              "use a coarser mesh (triangles no smaller than the spheres)", step, [p] + ids,
-                              ["overflow"] + causes)
+                              f"triangles within reach of it but max_wall_triangles={wall_capacity}; raise "
+                              "Simulation(..., max_wall_triangles=), or use a coarser mesh (triangles no smaller "
+                              "than the spheres)", step, [p] + ids, ["overflow"] + causes)
+    if status[WALL_CONTACT_COUNT]:
+        p = who(WALL_OVERFLOW_PARTICLE)
+        raise SimulationError(f"wall-contact capacity exceeded: particle {p} touches {status[WALL_CONTACT_COUNT]} "
+                              f"wall surfaces at once (planes, and smooth surfaces of meshes) but has "
+                              f"{WALL_CONTACTS} wall-contact slots; check the walls for duplicates (two planes or "
+                              "meshes in the same place) or a crevice narrower than a sphere",
+                              step, [p] + ids, ["overflow"] + causes)
     if status[GRID_ORDER]:
         raise SimulationError("internal error: the wp.HashGrid sorted its points in an order that "
                               "warp_dem.contacts' cell index does not reproduce (has Warp's cell hash changed?); "
@@ -139,10 +147,12 @@ def on_course(x: np.ndarray, v: np.ndarray, radius: np.ndarray, dt: float, k: in
         return hit[np.argsort(np.linalg.norm(d[hit], axis=1))][:most].tolist()
 
 
-def initial_overlaps(x: np.ndarray, radius: np.ndarray, pairs, planes, order: np.ndarray, limit: float) -> str:
+def initial_overlaps(x: np.ndarray, radius: np.ndarray, pairs, planes, order: np.ndarray, limit: float,
+                     mesh_contacts=()) -> str:
     """A message naming (by scene id ``order[k]``) the spheres that start deeper than ``limit`` of the
-    smaller radius in a neighbour (``pairs``: the listed touching (i, j)) or a plane (point, normal), or at
-    one centre."""
+    smaller radius in a neighbour (``pairs``: the listed touching (i, j)), a plane (point, normal) or a
+    mesh wall (``mesh_contacts``: (sphere id, wall id, overlap / radius) of each mesh contact), or at one
+    centre."""
     i, j = pairs
     dist = np.linalg.norm(x[i] - x[j], axis=1)
     deep = radius[i] + radius[j] - dist > limit * np.minimum(radius[i], radius[j])
@@ -156,9 +166,13 @@ def initial_overlaps(x: np.ndarray, radius: np.ndarray, pairs, planes, order: np
         h = (x - point) @ normal
         for a in np.flatnonzero(radius - h > limit * radius):
             found.append(f"sphere {int(order[a])} {'has its centre behind' if h[a] < 0 else 'overlaps'} plane {k}")
+    for sphere, wall, depth in mesh_contacts:
+        if depth > limit:
+            found.append(f"sphere {sphere} overlaps mesh wall {wall} by {depth:.3g} of its radius")
     listed = "; ".join(found[:5]) + (f"; and {len(found) - 5} more" if len(found) > 5 else "")
     return (f"positions: {listed} (allowed: overlaps up to max_overlap={limit} of the smaller radius, no two "
-            "spheres at one centre, centres in front of every plane)")
+            "spheres at one centre, centres in front of every plane, overlaps with a mesh wall up to max_overlap "
+            "of the radius)")
 
 
 @functools.cache

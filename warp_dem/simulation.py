@@ -23,7 +23,7 @@ from .integrate import make_integrate_kernel
 from .model import Model, check_precision, sphere_mass_inertia
 from .options import Options
 from .physics.forces import make_force_kernel
-from .physics.meshes import make_mesh_force_kernel
+from .physics.wall_contacts import make_wall_pass_kernel
 from .physics.wall_motion import WallState
 from .scene import Scene
 from .state import State
@@ -187,24 +187,22 @@ class Simulation:
                          for k in (0, 1)]
         self._forces = make_force_kernel(f, predicted)
         st, c, wl = self.state, self.contacts, self.walls
-        walls_now = [wl.velocity, wl.spin, wl.origin, wl.surface_velocity, wl.force, wl.torque, wl.work]
         self._force_args = [m.particle_radius, m.particle_mass, m.particle_material, m.pair_constants,
-                            m.num_materials, wl.plane_point, wl.plane_normal, m.wall_constants, m.num_planes,
-                            m.num_walls, *walls_now[:4], *walls_now[4:],
-                            s(v_ref), s(self.dt), s(self.max_overlap), st.positions, st.velocities,
+                            m.num_materials, s(v_ref), s(self.dt), s(self.max_overlap), st.positions, st.velocities,
                             st.angular_velocities, st.velocities_predicted, st.angular_velocities_predicted,
-                            c.neighbor_count, c.neighbor_partner, c.capacity,
-                            c.contact_history, c.wall_history, c.contact_rolling, c.wall_rolling, c.wall_touching,
+                            c.neighbor_count, c.neighbor_partner, c.capacity, c.contact_history, c.contact_rolling,
                             st.forces, st.torques, self.status]
-        self._mesh_forces = make_mesh_force_kernel(f, predicted) if f.meshes else None
-        self._mesh_args = [m.particle_radius, m.particle_mass, m.particle_material, m.mesh_vertices, m.mesh_triangles,
-                           m.triangle_group, m.triangle_wall, m.wall_constants, m.num_walls, s(v_ref), s(self.dt),
-                           s(self.max_overlap), c.MESH_CONTACTS, c.triangle_capacity, wl.rotation, wl.translation,
-                           wl.velocity, wl.spin, wl.origin, wl.surface_velocity, wl.enabled, st.positions,
-                           st.velocities, st.angular_velocities, st.velocities_predicted,
-                           st.angular_velocities_predicted, c.candidate_count, c.candidate_triangle, c.mesh_key,
-                           c.mesh_history, c.mesh_rolling, st.forces, st.torques, wl.force, wl.torque, wl.work,
-                           self.status]
+        # the wall stage (physics/wall_contacts.py): producers write contact records, a consumer applies the law
+        self._wall_pass = make_wall_pass_kernel(f, predicted) if (f.walls or f.meshes) else None
+        self._wall_args = [m.particle_radius, m.particle_mass, m.particle_material, m.wall_constants, m.num_planes,
+                           m.num_walls, m.mesh_vertices, m.mesh_triangles, m.triangle_group, m.triangle_wall,
+                           s(v_ref), s(self.dt), s(self.max_overlap), c.wall_contacts, c.triangle_capacity,
+                           wl.plane_point, wl.plane_normal, wl.rotation, wl.translation, wl.enabled, wl.velocity,
+                           wl.spin, wl.origin, wl.surface_velocity, st.positions, st.velocities,
+                           st.angular_velocities, st.velocities_predicted, st.angular_velocities_predicted,
+                           c.candidate_count, c.candidate_triangle, c.record_count, c.record_wall, c.record_key,
+                           c.record_normal, c.record_overlap, c.wall_slots, c.wall_key, c.wall_history, c.wall_rolling,
+                           st.forces, st.torques, wl.force, wl.torque, wl.work, self.status]
         half_skin_sq = s((0.5 * self.skin) ** 2)
 
         def integrate_args(kick, drift):
@@ -218,9 +216,15 @@ class Simulation:
         # velocity Verlet: kick dt/2, drift, forces, kick dt/2 (consecutive half kicks fused); symplectic
         # Euler: kick dt with the forces of the previous positions, then drift (no closing kick)
         euler = integrator == "euler"
-        self._open_args = integrate_args(self.dt if euler else 0.5 * self.dt, self.dt)
-        self._mid_args = integrate_args(self.dt, self.dt)
-        self._close_args = integrate_args(0.0 if euler else 0.5 * self.dt, 0.0)
+        # the step's launches, with their arguments packed once (wp.Launch): packing 20 to 45 arguments
+        # at every call cost the CPU 25 to 50 us a launch, 3 to 5 % of a step at 10,000 spheres
+        opening, closing = (self.dt, 0.0) if euler else (0.5 * self.dt, 0.5 * self.dt)
+        self._integrate_open = self._recorded(self._integrate, integrate_args(opening, self.dt))
+        self._integrate_mid = self._recorded(self._integrate, integrate_args(self.dt, self.dt))
+        self._integrate_close = self._recorded(self._integrate, integrate_args(closing, 0.0))
+        self._force_cmds = [self._recorded(self._forces, self._force_args)]
+        if self._wall_pass is not None:
+            self._force_cmds.append(self._recorded(self._wall_pass, self._wall_args))
         if predicted:  # at t = 0 the dashpots see the initial velocities
             wp.copy(st.velocities_predicted, st.velocities)
             wp.copy(st.angular_velocities_predicted, st.angular_velocities)
@@ -246,32 +250,31 @@ class Simulation:
             self._graphs = self._capture()
 
     # --- the algorithm -------------------------------------------------------------------------
+    def _recorded(self, kernel, args) -> wp.Launch:
+        return wp.launch(kernel, dim=self.model.capacity, inputs=args, device=self.device, record_cmd=True)
+
     def _launch_forces(self):
-        wp.launch(self._forces, dim=self.model.capacity, inputs=self._force_args, device=self.device)
-        if self._mesh_forces is not None:
-            wp.launch(self._mesh_forces, dim=self.model.capacity, inputs=self._mesh_args, device=self.device)
+        for cmd in self._force_cmds:  # the pairs, then the walls
+            cmd.launch()
 
     def _rebuild(self):
         self.contacts.rebuild(self.state.positions, self.state.velocities, self.status)
 
-    def _integrate_pass(self, integrate_args):
-        wp.launch(self._integrate, dim=self.model.capacity, inputs=integrate_args, device=self.device)
-
-    def _substep(self, integrate_args):
-        self._integrate_pass(integrate_args)
+    def _substep(self, integrate: wp.Launch):
+        integrate.launch()
         self.walls.launch(self.status, dg.STEP)  # where the walls are at the new time
         wp.capture_if(self.status, on_true=self._rebuild)  # status[0] = REBUILD, set on the device
         self._launch_forces()
 
     def _close(self):
-        self._integrate_pass(self._close_args)
+        self._integrate_close.launch()
 
     def _capture(self):
         """Capture open, middle, a block of middle steps, and close as graphs (no allocation inside)."""
         graphs = {}
-        for name, body in [("open", lambda: self._substep(self._open_args)),
-                           ("mid", lambda: self._substep(self._mid_args)),
-                           ("block", lambda: [self._substep(self._mid_args) for _ in range(self._BLOCK)]),
+        for name, body in [("open", lambda: self._substep(self._integrate_open)),
+                           ("mid", lambda: self._substep(self._integrate_mid)),
+                           ("block", lambda: [self._substep(self._integrate_mid) for _ in range(self._BLOCK)]),
                            ("close", self._close)]:
             with wp.ScopedCapture(device=self.device) as cap:
                 body()
@@ -301,11 +304,11 @@ class Simulation:
 
         def advance(k):  # the stages of _advance's eager path, one by one
             for s in range(k):
-                timed("integrate", self._integrate_pass, self._open_args if s == 0 else self._mid_args)
+                timed("integrate", (self._integrate_open if s == 0 else self._integrate_mid).launch)
                 if self.status.numpy()[dg.REBUILD]:
                     timed("rebuild", self._rebuild)
                 timed("forces", self._launch_forces)
-            timed("integrate", self._integrate_pass, self._close_args)
+            timed("integrate", self._integrate_close.launch)
 
         self._blocks(ck.integer("timed_steps: steps", steps, 1), advance)
         return {name: {"calls": c, "seconds": t, "seconds_per_call": t / max(c, 1)} for name, (c, t) in times.items()}
@@ -330,9 +333,9 @@ class Simulation:
     def _advance(self, k: int) -> None:
         g = self._graphs
         if g is None:
-            self._substep(self._open_args)
+            self._substep(self._integrate_open)
             for _ in range(k - 1):
-                self._substep(self._mid_args)
+                self._substep(self._integrate_mid)
             self._close()
             return
         wp.capture_launch(g["open"])
@@ -353,8 +356,13 @@ class Simulation:
             coincident = np.any(np.all(x[i] == x[j], axis=1))  # the force pass has no normal for these
             if coincident or status[dg.OVERLAP_PARTICLE] or status[dg.WALL_PARTICLE]:
                 planes = [(p.point, p.normal) for p in self.scene.planes]
+                w = self.wall_contacts()
+                radius = dict(zip(self.state.particle_id.numpy()[:a].tolist(), self.model.radius_np[:a]))
+                meshes = [(int(sid), int(wall), float(o / radius[int(sid)]))
+                          for sid, wall, o in zip(w["particle"], w["wall"], w["overlap"])
+                          if self.scene.wall_order[wall][0] == "mesh"]
                 raise ValueError(dg.initial_overlaps(x, self.model.radius_np[:a], pairs, planes, self.order,
-                                                     self.max_overlap))
+                                                     self.max_overlap, meshes))
         dg.check(status, self.contacts.capacity, self.dt, self.rayleigh_time, self.max_overlap, self.order,
                  self._peak_overlap, self._on_course, self.contacts.triangle_capacity)
         if not initial:
@@ -430,6 +438,33 @@ class Simulation:
                 None, [fastest], ["energy"])
 
     # --- walls and gravity between steps ----------------------------------------------------------
+    def wall_contacts(self) -> dict:
+        """The sphere-wall contacts of the last force pass (the wall stage's records), one row each, by
+        id: "particle" (C,) scene ids, "wall" (C,) wall ids, "normal" (C, 3) unit, from the wall into
+        the sphere, "overlap" (C,) m, "point" (C, 3) m, the closest point on the wall. A copy from the
+        device, for inspection; the step loop never calls it."""
+        c, a = self.contacts, self.population.active
+        out = {"particle": np.zeros(0, np.int64), "wall": np.zeros(0, np.int64), "normal": np.zeros((0, 3)),
+               "overlap": np.zeros(0), "point": np.zeros((0, 3))}
+        k = c.wall_contacts
+        if not k:
+            return out
+        count = np.minimum(c.record_count.numpy()[:a], k)
+        rows = np.flatnonzero(np.arange(k)[None, :] < count[:, None])  # flat record index, by slot
+        slot = rows // k
+        order = self.scene.wall_order
+        internal = np.array([i if kind == "plane" else self.model.num_planes + i for kind, i in order], np.int64)
+        wall_id = np.empty(max(len(order), 1), np.int64)
+        wall_id[internal] = np.arange(len(order))
+        normal = c.record_normal.numpy()[:a * k][rows].astype(np.float64)
+        overlap = c.record_overlap.numpy()[:a * k][rows].astype(np.float64)
+        x = self.state.positions.numpy()[slot].astype(np.float64)
+        r = self.model.radius_np[slot]
+        out.update(particle=self.state.particle_id.numpy()[slot].astype(np.int64),
+                   wall=wall_id[c.record_wall.numpy()[:a * k][rows]], normal=normal, overlap=overlap,
+                   point=x - (r - overlap)[:, None] * normal)
+        return out
+
     def _wall_index(self, who: str, wall) -> int:
         order = self.scene.wall_order
         k = ck.integer(f"{who}: wall", wall, 0, len(order) - 1) if order else None

@@ -1,4 +1,4 @@
-"""The contact-force pass: the pair law over each particle's half list, then the plane law.
+"""The pair-force pass: the pair law over each particle's half list (walls: ``wall_contacts.py``).
 
 One thread per particle i: each pair (i, j > i) is computed once, its reaction added to j with
 ``wp.atomic_add`` (a plain add on the CPU, correct on a GPU), and i's sum added at the end.
@@ -14,7 +14,6 @@ from ..model import Features
 from .constants import contact_geometry_struct
 from .hertz_mindlin import make_contact_law
 from .rolling import make_rolling_law
-from .walls import make_wall_contact, make_wall_load
 
 
 @functools.cache
@@ -42,17 +41,13 @@ def make_particle_motion(vec3, predicted: bool = False):
 def make_force_kernel(features: Features, predicted: bool = False):
     """``predicted``: the dashpots see the predicted full-step velocities ("verlet_predicted")."""
     scalar, vec3, pvec = features.scalar, features.vec3, features.pair_constants
-    friction, walls, moving = features.friction, features.walls, features.moving_walls
-    single = features.single_material
+    friction, single = features.friction, features.single_material
     contact_law = make_contact_law(scalar, friction, features.damping)
     geometry = contact_geometry_struct(scalar)
-    wall_contact = make_wall_contact(scalar, friction, features.damping, features.rolling)
     rolling = bool(features.rolling)
     spring = features.rolling_history  # the rolling model keeps a spring per contact (epsd2)
     rolling_law = make_rolling_law(scalar, features.rolling or "cdt")
-    add_wall_load = make_wall_load(scalar, moving, features.wall_loads)
     particle_motion = make_particle_motion(vec3, predicted)
-    contact_point = moving or features.wall_loads
 
     @wp.kernel(module="unique")
     def contact_forces(
@@ -61,18 +56,6 @@ def make_force_kernel(features: Features, predicted: bool = False):
         particle_material: wp.array(dtype=wp.int32),  # (N,)
         pair_constants: wp.array(dtype=pvec),  # (M*M,) PairConstants of each pair of materials
         num_materials: int,
-        plane_point: wp.array(dtype=vec3),  # (P,) m
-        plane_normal: wp.array(dtype=vec3),  # (P,) unit
-        wall_constants: wp.array(dtype=pvec),  # (M*W,) per material and wall (planes first)
-        num_planes: int,
-        num_walls: int,
-        wall_velocity: wp.array(dtype=vec3),  # (W,) m/s of each wall's origin now (moving walls)
-        wall_spin: wp.array(dtype=vec3),  # (W,) rad/s
-        wall_origin: wp.array(dtype=vec3),  # (W,) m
-        wall_surface_velocity: wp.array(dtype=vec3),  # (W,) m/s, a belt's
-        wall_force: wp.array(dtype=wp.vec3d),  # (2W,) N on each wall: this pass [0, W), block sum [W, 2W)
-        wall_torque: wp.array(dtype=wp.vec3d),  # (2W,) N m about the wall's origin
-        wall_work: wp.array(dtype=wp.float64),  # (1,) J done on the spheres by moving walls
         v_ref: scalar,  # m/s, reference speed of the viscous damping form
         dt: scalar,  # s
         max_overlap: scalar,  # allowed overlap / smaller radius before the run is stopped
@@ -85,10 +68,7 @@ def make_force_kernel(features: Features, predicted: bool = False):
         neighbor_partner: wp.array(dtype=wp.int32),  # (N*K,)
         capacity: int,  # K
         contact_history: wp.array(dtype=vec3),  # (N*K,) m, updated in place
-        wall_history: wp.array(dtype=vec3),  # (N*P,) m, updated in place
         contact_rolling: wp.array(dtype=vec3),  # (N*K,) N m, rolling springs (length 1 when unused)
-        wall_rolling: wp.array(dtype=vec3),  # (N*P,) N m
-        wall_touching: wp.array(dtype=wp.int32),  # (N,) bit p: touching plane p at the last pass (p < 32)
         forces: wp.array(dtype=vec3),  # (N,) N, accumulated
         torques: wp.array(dtype=vec3),  # (N,) N m, accumulated
         status: wp.array(dtype=wp.int32),
@@ -177,63 +157,6 @@ def make_force_kernel(features: Features, predicted: bool = False):
                     contact_rolling[base + k] = m_hist
                 t_i = t_i + m_r
                 wp.atomic_sub(torques, j, m_r)
-        if wp.static(walls):
-            # a plane's history is read only where it may need clearing (the sphere touched it at the
-            # last pass), not for every plane of every sphere on every step
-            was = int(0)
-            now = int(0)
-            if wp.static(friction or spring):
-                was = wall_touching[i]
-            for p in range(num_planes):
-                h = i * num_planes + p
-                if ri <= wp.dot(x - plane_point[p], plane_normal[p]):  # not touching plane p
-                    if wp.static(friction or spring):
-                        if p >= 32 or ((was >> wp.min(p, 31)) & 1) != 0:
-                            if wp.static(friction):
-                                if wp.length_sq(wall_history[h]) > zero:
-                                    wall_history[h] = xi_zero
-                            if wp.static(spring):
-                                if wp.length_sq(wall_rolling[h]) > zero:
-                                    wall_rolling[h] = xi_zero
-                    continue
-                if p < 32:
-                    now = now | (1 << p)
-                cw = wall_constants[particle_material[i] * num_walls + p]
-                xw_old = xi_zero
-                if wp.static(friction):
-                    xw_old = wall_history[h]
-                # the wall's velocity at the contact point: v + omega x (c - origin), and a belt's along it
-                c_p = xi_zero
-                if wp.static(contact_point):  # the contact point on the plane
-                    c_p = x - (wp.dot(x - plane_point[p], plane_normal[p])) * plane_normal[p]
-                v_wall = xi_zero
-                w_wall = xi_zero
-                if wp.static(moving):
-                    sv = wall_surface_velocity[p]
-                    w_wall = wall_spin[p]
-                    v_wall = (wall_velocity[p] + wp.cross(w_wall, c_p - wall_origin[p]) + sv
-                              - wp.dot(sv, plane_normal[p]) * plane_normal[p])
-                mw_old = xi_zero
-                if wp.static(spring):
-                    mw_old = wall_rolling[h]
-                # (touching: the same expression as the test above, so the overlap is > 0)
-                overlap = ri - wp.dot(x - plane_point[p], plane_normal[p])
-                fw, tw, m_w, xi, m_hist = wall_contact(i, x, ri, mi, v, w, v_d, w_d, v_wall, w_wall, plane_point[p],
-                                                       plane_normal[p], overlap, cw, xw_old, mw_old, v_ref, dt,
-                                                       max_overlap, status)
-                if wp.static(friction):
-                    wall_history[h] = xi
-                if wp.static(spring):
-                    wall_rolling[h] = m_hist
-                f_i = f_i + fw
-                t_i = t_i + tw
-                # the reaction on the plane: -fw at c, and the rolling couple; torque about its origin
-                if wp.static(contact_point):
-                    add_wall_load(wall_force, wall_torque, wall_work, p, num_walls, fw, c_p - wall_origin[p], m_w,
-                                  v_wall, w_wall, dt)
-        if wp.static(walls and (friction or spring)):
-            if now != was:
-                wall_touching[i] = now
         wp.atomic_add(forces, i, f_i)
         if wp.static(friction or rolling):
             wp.atomic_add(torques, i, t_i)

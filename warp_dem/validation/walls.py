@@ -70,7 +70,7 @@ def _impact(point, direction, precision):
     most = 0
     for _ in range(400):
         sim.step(10)
-        most = max(most, int(np.count_nonzero(sim.contacts.mesh_key.numpy()[:4])))
+        most = max(most, int(np.count_nonzero(sim.contacts.wall_key.numpy()[:4])))
     v = sim.get("velocities")[0]
     along = float(v @ d)
     return along / v0, float(np.linalg.norm(v - along * d)) / v0, most
