@@ -32,14 +32,18 @@ def test_loads_on_the_floor_are_the_weight_of_the_bed():
     s.add_box_fill((-0.01, -0.01, 0.0), (0.01, 0.01, 0.03), MAT, radii=0.0015, count=120, seed=2)
     with pytest.raises(ValueError, match=r"wall_loads=True"):
         wd.Simulation(s, check_every=500).wall_loads()  # planes at rest: loads only on request
-    sim = wd.Simulation(s, check_every=500, precision="float64", wall_loads=True)
+    # (the total form: with the incremental one the bed creeps at ~1e-6 m/s, its friction forces relaxed by
+    # each normal micro-oscillation, and the loads settle to 1e-8 of the weight only; this test is about
+    # the load sums)
+    sim = wd.Simulation(s, check_every=500, precision="float64", wall_loads=True, tangential="total")
     sim.step(60_000)
     weight = float(np.sum(sim.model.mass_np[:sim.num_active])) * G
     loads = sim.wall_loads()
     total = sum(load["mean_force"][2] for load in loads)
     assert abs(total + weight) < 1e-9 * weight  # at rest: the walls together carry the bed's weight
     assert 0.9 * weight < -loads[0]["mean_force"][2] < 1.1 * weight  # the floor most of it
-    np.testing.assert_allclose(loads[0]["force"], loads[0]["mean_force"], rtol=1e-9)  # at rest: now = mean
+    # at rest: now = mean, to 1e-9 of the weight (a horizontal component is itself ~1e-3 of it)
+    np.testing.assert_allclose(loads[0]["force"], loads[0]["mean_force"], rtol=0, atol=1e-9 * weight)
 
 
 def test_switching_a_wall_off_and_turning_gravity():

@@ -6,8 +6,11 @@ The reference below is written from the formulas (physics-reference §1.1, §3.1
 * a = sqrt(R* delta), k_n = 4/3 E* sqrt(R*), F_n = max(k_n delta^(3/2) + c_n v_n, 0), v_n = v_c . n;
 * "restitution": c_n = D sqrt(2 E* a m*) (= 2 sqrt(5/6)|beta| sqrt(S_n m*), S_n = 2 E* a),
   c_t = D sqrt(k_t m*); "viscous": c_n = c_t = D (k_n/m*)^(2/5) v_ref^(1/5) m*;
-* k_t = 8 G* a; the old spring is projected on the tangent plane (n x (xi x n)) and rescaled to |xi|;
-  xi_trial = xi_rot + v_t dt, F_trial = -k_t xi_trial - c_t v_t;
+* k_t = 8 G* a; the old spring is projected on the tangent plane (n x (xi x n)), turned by the twist
+  (+ tan(theta) n x xi with tan(theta) ~ theta + theta^3/3; theta = 0 for the pair law, (w . n) dt/2 for
+  a sphere on a plane at rest) and rescaled to |xi|; "incremental": where the overlap grows (delta_old = delta - (v_c . n) dt, 0 < delta_old < delta)
+  the spring is scaled by sqrt(delta_old/delta), so that k_t(delta) xi = k_t(delta_old) xi_old (the stored
+  force is kept); "total": not; xi_trial = xi_rot + v_t dt, F_trial = -k_t xi_trial - c_t v_t;
 * Coulomb: if |F_trial| > mu_s F_n the force is F_trial scaled to mu_k F_n and xi = -F_t/k_t (the spring
   alone carries the capped force, as LIGGGHTS `history` rescales it).
 
@@ -41,9 +44,9 @@ def _vec3(scalar):
 # --------------------------------------------------------------------------------------------------
 
 @functools.cache
-def _pair_kernel(scalar):
+def _pair_kernel(scalar, tangential):
     vec3 = _vec3(scalar)
-    law0, law1, law2, law3 = (make_pair_law(scalar, f, d) for f, d in VARIANTS)
+    law0, law1, law2, law3 = (make_pair_law(scalar, f, d, tangential=tangential) for f, d in VARIANTS)
 
     @wp.kernel(module="unique")
     def pair_law_kernel(
@@ -90,9 +93,9 @@ def _pair_kernel(scalar):
 
 
 @functools.cache
-def _plane_kernel(scalar):
+def _plane_kernel(scalar, tangential):
     vec3 = _vec3(scalar)
-    law0, law1, law2, law3 = (make_plane_law(scalar, f, d) for f, d in VARIANTS)
+    law0, law1, law2, law3 = (make_plane_law(scalar, f, d, tangential=tangential) for f, d in VARIANTS)
 
     @wp.kernel(module="unique")
     def plane_law_kernel(
@@ -159,25 +162,25 @@ def _variant(friction, damping):
     return VARIANTS.index((friction, damping))
 
 
-def warp_pair(c, friction, damping, scalar=wp.float64):
+def warp_pair(c, friction, damping, scalar=wp.float64, tangential="incremental"):
     """Run the Warp pair law on the case dict ``c``; returns float64 (f_n, f_t, xi_new)."""
     count = len(c["delta"])
     vec3 = _vec3(scalar)
     out = (wp.zeros(count, dtype=scalar, device=DEVICE), wp.zeros(count, dtype=vec3, device=DEVICE),
            wp.zeros(count, dtype=vec3, device=DEVICE))
-    wp.launch(_pair_kernel(scalar), dim=count, device=DEVICE,
+    wp.launch(_pair_kernel(scalar, tangential), dim=count, device=DEVICE,
               inputs=[_variant(friction, damping)] + [_to_wp(c[k], scalar) for k in PAIR_INPUTS], outputs=list(out))
     return tuple(o.numpy().astype(np.float64) for o in out)
 
 
-def warp_plane(c, friction, damping, scalar=wp.float64):
+def warp_plane(c, friction, damping, scalar=wp.float64, tangential="incremental"):
     """Run the Warp plane law; returns float64 (overlap, n, f_n, f_t, xi_new)."""
     count = len(c["R"])
     vec3 = _vec3(scalar)
     out = (wp.zeros(count, dtype=scalar, device=DEVICE), wp.zeros(count, dtype=vec3, device=DEVICE),
            wp.zeros(count, dtype=scalar, device=DEVICE), wp.zeros(count, dtype=vec3, device=DEVICE),
            wp.zeros(count, dtype=vec3, device=DEVICE))
-    wp.launch(_plane_kernel(scalar), dim=count, device=DEVICE,
+    wp.launch(_plane_kernel(scalar, tangential), dim=count, device=DEVICE,
               inputs=[_variant(friction, damping)] + [_to_wp(c[k], scalar) for k in PLANE_INPUTS], outputs=list(out))
     return tuple(o.numpy().astype(np.float64) for o in out)
 
@@ -194,7 +197,7 @@ def _norm(a):
     return np.sqrt(_dot(a, a))
 
 
-def ref_pair(c, friction, damping):
+def ref_pair(c, friction, damping, tangential="incremental"):
     """Reference pair law. Returns (f_n, f_t, xi_new, info) with info holding the intermediate terms."""
     n, delta, vc, xi = c["n"], c["delta"], c["vc"], c["xi"]
     R, m, E, G, D = c["R"], c["m"], c["E"], c["G"], c["D"]
@@ -225,9 +228,14 @@ def ref_pair(c, friction, damping):
         return f_n, zeros, zeros.copy(), info
     v_t = vc - v_n[:, None] * n
     # Luding: project onto the tangent plane with n x (xi x n), then restore the length
-    xi_proj = np.cross(n, np.cross(xi, n))
+    theta = c.get("twist", np.zeros(count))
+    xi_proj = np.cross(n, np.cross(xi, n)) + (theta * (1.0 + theta**2 / 3.0))[:, None] * np.cross(n, xi)
     len_old, len_proj = _norm(xi), _norm(xi_proj)
     factor = np.divide(len_old, len_proj, out=np.ones(count), where=len_proj > 0.0)
+    if tangential == "incremental":
+        delta_old = delta - v_n * c["dt"]
+        loading = (delta_old > 0.0) & (delta_old < delta)
+        factor = factor * np.where(loading, np.sqrt(np.where(loading, delta_old, delta) / delta), 1.0)
     xi_trial = xi_proj * factor[:, None] + v_t * c["dt"][:, None]
     f_trial = -k_t[:, None] * xi_trial - c_t[:, None] * v_t
     f_trial_len = _norm(f_trial)
@@ -251,16 +259,17 @@ def ref_pair(c, friction, damping):
     return f_n, f_t, xi_new, info
 
 
-def ref_plane(c, friction, damping):
+def ref_plane(c, friction, damping, tangential="incremental"):
     """Reference plane law: geometry, then ref_pair with R* = R, m* = m."""
     pn = c["pn"]
     overlap = c["R"] - _dot(c["x"] - c["p"], pn)
     n = -pn
     vc = c["v"] + c["R"][:, None] * np.cross(c["w"], n)
-    pc = dict(c, n=n, delta=overlap, vc=vc, vc_mag=_norm(c["v"]) + c["R"] * _norm(c["w"]))
+    pc = dict(c, n=n, delta=overlap, vc=vc, vc_mag=_norm(c["v"]) + c["R"] * _norm(c["w"]),
+              twist=0.5 * _dot(c["w"], n) * c["dt"])
     contact = overlap > 0.0
     safe = dict(pc, delta=np.where(contact, overlap, 1.0))  # keep sqrt finite where there is no contact
-    f_n, f_t, xi_new, info = ref_pair(safe, friction, damping)
+    f_n, f_t, xi_new, info = ref_pair(safe, friction, damping, tangential)
     f_n = np.where(contact, f_n, 0.0)
     f_t = np.where(contact[:, None], f_t, 0.0)
     xi_new = np.where(contact[:, None], xi_new, 0.0)
@@ -362,12 +371,13 @@ def check_against_reference(got, ref, scale, tol, what, min_plain=500):
 # 1-2. Random comparison of the pair law
 # --------------------------------------------------------------------------------------------------
 
+@pytest.mark.parametrize("tangential", ["incremental", "total"])
 @pytest.mark.parametrize("friction,damping", VARIANTS)
-def test_pair_law_matches_reference(friction, damping):
+def test_pair_law_matches_reference(friction, damping, tangential):
     rng = np.random.default_rng(1000 + _variant(friction, damping))
     c = random_pair_cases(rng, N_CASES, damping)
-    f_n, f_t, xi_new = warp_pair(c, friction, damping)
-    r_fn, r_ft, r_xi, info = ref_pair(c, friction, damping)
+    f_n, f_t, xi_new = warp_pair(c, friction, damping, tangential=tangential)
+    r_fn, r_ft, r_xi, info = ref_pair(c, friction, damping, tangential)
 
     # the random set covers every branch
     assert np.sum(info["v_n"] > 0) > 300 and np.sum(info["v_n"] < 0) > 300  # approaching / receding
@@ -421,12 +431,13 @@ def test_unknown_damping_form_is_rejected():
 # 3. Plane law
 # --------------------------------------------------------------------------------------------------
 
+@pytest.mark.parametrize("tangential", ["incremental", "total"])
 @pytest.mark.parametrize("friction,damping", VARIANTS)
-def test_plane_law_matches_reference(friction, damping):
+def test_plane_law_matches_reference(friction, damping, tangential):
     rng = np.random.default_rng(2000 + _variant(friction, damping))
     c = random_plane_cases(rng, N_CASES, damping)
-    overlap, n, f_n, f_t, xi_new = warp_plane(c, friction, damping)
-    r_ov, r_n, r_fn, r_ft, r_xi, info = ref_plane(c, friction, damping)
+    overlap, n, f_n, f_t, xi_new = warp_plane(c, friction, damping, tangential=tangential)
+    r_ov, r_n, r_fn, r_ft, r_xi, info = ref_plane(c, friction, damping, tangential)
     contact = info["contact"]
     assert 100 < np.sum(~contact) < 600
 

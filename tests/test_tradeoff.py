@@ -4,6 +4,7 @@ that gains energy) and stay quiet on runs known to be fine (verlet, float64, dt 
 
 import contextlib
 import csv
+import dataclasses
 import io
 import math
 
@@ -29,8 +30,8 @@ def quick(tmp_path_factory):
 
 def _row(rows, benchmark, dt, method=plan.REFERENCE):
     hits = [r for r in rows if r["benchmark"] == benchmark and r["dt_over_tR"] == dt
-            and (r["integrator"], r["precision"], r["damping"], r["neighbours"]) == (
-                method.integrator, method.precision, method.damping, method.neighbours)]
+            and (r["integrator"], r["precision"], r["damping"], r["neighbours"], r["tangential"]) == (
+                method.integrator, method.precision, method.damping, method.neighbours, method.tangential)]
     assert len(hits) == 1, (benchmark, dt, hits)
     return hits[0]
 
@@ -48,6 +49,7 @@ def test_quick_writes_files_and_schema(quick):
         assert r["classification"] in CLASSES, r
         assert r["integrator"] in plan.INTEGRATORS and r["precision"] in plan.PRECISIONS
         assert r["damping"] in plan.DAMPINGS and r["neighbours"] in plan.NEIGHBOURS
+        assert r["tangential"] in plan.TANGENTIALS
         assert r["dt_s"] > 0 and r["dt_over_tR"] > 0
         if r["classification"] == "failed" and r["steps"] == 0:  # stopped when built (tunnelling at t = 0)
             assert "tunnelling" in r["reason"], r
@@ -62,7 +64,7 @@ def test_quick_writes_files_and_schema(quick):
             assert r["reason"], r
     summary = (d / "summary.md").read_text()
     assert "## Largest ok dt/t_R per method" in summary and "## Recommendation" in summary
-    assert "| verlet/f64/rest/skin |" in summary
+    assert "| verlet/f64/rest/skin/incr |" in summary
     with open(d / "restitution_error.csv", newline="") as fh:
         res = list(csv.DictReader(fh))
     assert len(res) == sum(r["benchmark"] == "restitution" for r in rows)
@@ -92,6 +94,19 @@ def test_elastic_impact_gaining_energy_fails(quick):
 def test_quiet_on_fine_runs(quick, benchmark):
     r = _row(quick[3], benchmark, 0.1)
     assert r["classification"] == "ok", r["reason"]
+
+
+@pytest.mark.parametrize("benchmark", ["rebound", "packing"])
+def test_the_total_tangential_form_is_a_method_of_the_study(quick, benchmark):
+    """The tangential form is a method choice on the benchmarks it can change: both forms run and are
+    classified; the rebound angle is within tolerance in both (the quick 216-sphere pour's packing
+    scatters by about 2 % between any two pours, so only "not failed" is asserted there)."""
+    total = dataclasses.replace(plan.REFERENCE, tangential="total")
+    a, b = _row(quick[3], benchmark, 0.1), _row(quick[3], benchmark, 0.1, total)
+    if benchmark == "rebound":
+        assert a["classification"] == b["classification"] == "ok", (a["reason"], b["reason"])
+    else:
+        assert "failed" not in (a["classification"], b["classification"]), (a["reason"], b["reason"])
 
 
 def test_inaccurate_is_not_failed(quick):

@@ -48,7 +48,7 @@ def _bench(args) -> int:
 
     from .bench import format_bench, run_bench
 
-    options = {"use_graph": not args.no_graph, "specialize": not args.general}
+    options = {"use_graph": not args.no_graph, "specialize": not args.general, "tangential": args.tangential}
     if args.skin is not None:
         options["skin"] = args.skin
     r = run_bench(args.particles, args.steps, args.precision, args.device, profile_steps=args.profile,
@@ -58,14 +58,17 @@ def _bench(args) -> int:
 
 
 def _validate(args) -> int:
+    from .options import tangential_default
     from .validation import suite
 
     flags = [("--quick", args.quick), ("--no-float32", args.no_float32)]
     command = " ".join(["warp-dem validate"] + [f for f, on in flags if on]
-                       + [f"{f} {p}" for f, p in (("--report", args.report), ("--json", args.json)) if p])
+                       + [f"{f} {p}" for f, p in (("--tangential", args.tangential), ("--report", args.report),
+                                                 ("--json", args.json)) if p])
     progress = None if args.quiet else (lambda text: print(f"  {text}", file=sys.stderr, flush=True))
-    result = suite.run_suite(quick=args.quick, with_float32=not args.no_float32, progress=progress,
-                             command=command)
+    with tangential_default(args.tangential):  # every simulation of the suite, and the pair-law cases
+        result = suite.run_suite(quick=args.quick, with_float32=not args.no_float32, progress=progress,
+                                 command=command)
     print(suite.format_table(result["rows"]))
     print(suite.summary_line(result["summary"]))
     if args.json:
@@ -216,6 +219,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "in a rotating mesh drum [pour]")
     b.add_argument("--general", action="store_true",
                    help="compile the general kernels instead of the ones specialised to the scene")
+    b.add_argument("--tangential", choices=["incremental", "total"], default="incremental",
+                   help="the tangential spring's form [incremental]")
     b.set_defaults(func=_bench, saved=_nothing_saved)
     v = sub.add_parser("validate", help="run the validation suite (Chung & Ooi tests 1-8, kinematics, energy, "
                                         "objectivity) and print measured vs reference",
@@ -227,6 +232,8 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--report", metavar="DIR", type=_output_dir,
                    help="write DIR/README.md and PNG plots (plots need matplotlib: pip install warp-dem[plot])")
     v.add_argument("--no-float32", action="store_true", help="skip the float32 rerun")
+    v.add_argument("--tangential", choices=["incremental", "total"], default="incremental",
+                   help="the tangential spring's form of every case that does not fix it [incremental]")
     v.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     v.set_defaults(func=_validate, saved=_files_saved("json", "report"))
     t = sub.add_parser("tradeoff", help="speed vs accuracy of the method choices (integrator, precision, damping, "

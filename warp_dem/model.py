@@ -26,6 +26,7 @@ class Features:
     meshes: bool = False  # the scene has triangle-mesh walls (their own contact pass)
     moving_walls: bool = False  # some wall moves (or is a belt): wall velocities in the contact velocity
     wall_loads: bool = False  # the force passes add up the loads on the walls (Simulation(wall_loads=))
+    tangential: str = "incremental"  # the tangential spring's form (physics/hertz_mindlin.py)
 
     @property
     def rotation(self) -> bool:
@@ -120,7 +121,7 @@ class Model:
 
     def __init__(self, scene: Scene, precision: str = "float32", damping: str = "restitution", device="cpu",
                  rolling: str = "epsd2", specialize: bool = True, capacity: int | None = None,
-                 radius_range: tuple | None = None, wall_loads: bool | None = None):
+                 radius_range: tuple | None = None, wall_loads: bool | None = None, tangential: str = "incremental"):
         if precision not in ("float32", "float64"):
             raise ValueError(f"precision={precision!r}; allowed: 'float32', 'float64'")
         if scene.num_spheres == 0 and not scene.inlets:
@@ -144,10 +145,11 @@ class Model:
         if specialize:  # compile only the physics the scene uses
             self.features = Features(scalar=scalar, friction=friction, walls=npl > 0, damping=damping,
                                      rolling=rolling if rolls else "", single_material=nm == 1, meshes=meshes,
-                                     moving_walls=moving, wall_loads=loads)
+                                     moving_walls=moving, wall_loads=loads, tangential=tangential)
         else:  # the general kernels, for measuring what the specialisation saves
             self.features = Features(scalar=scalar, friction=True, walls=True, damping=damping, rolling=rolling,
-                                     single_material=False, meshes=meshes, moving_walls=True, wall_loads=True)
+                                     single_material=False, meshes=meshes, moving_walls=True, wall_loads=True,
+                                     tangential=tangential)
         self.device = device
         n0 = scene.num_spheres
         self.capacity = max(n0, 1) if capacity is None else int(capacity)  # N: particle slots

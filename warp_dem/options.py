@@ -7,11 +7,26 @@ max_neighbors and damping_reference_speed as chosen, ``accuracy`` turned into th
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import contextlib
+from dataclasses import dataclass, field
 
 from . import checks as ck
 
 INTEGRATORS = ("verlet", "euler", "verlet_predicted")
+#: the tangential spring's form that Options takes when none is given (``tangential_default`` sets it)
+_DEFAULTS = {"tangential": "incremental"}
+
+
+@contextlib.contextmanager
+def tangential_default(form: str):
+    """Within the block, simulations that do not choose a tangential form get ``form`` (the
+    validation suite runs whole in either form: ``warp-dem validate --tangential total``)."""
+    ck.choice("tangential", form, ("incremental", "total"))
+    old, _DEFAULTS["tangential"] = _DEFAULTS["tangential"], form
+    try:
+        yield
+    finally:
+        _DEFAULTS["tangential"] = old
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -30,6 +45,10 @@ class Options:
         expected impact speed).
     rolling: rolling-resistance model where some material has rolling_friction > 0: "epsd2" (elastic-
         plastic spring, holds a sphere at rest) or "cdt" (constant directional torque).
+    tangential: the tangential spring's form: "incremental" (the force integrated with the current
+        stiffness, scaled down with it on unloading: no energy created in any load path) or "total"
+        (F_t = -k_t(delta) xi, as LIGGGHTS ``history``); both turn with the pair's twist about n
+        (physics/hertz_mindlin.py).
     specialize: compile only the physics the scene uses; False compiles the general kernels (same results).
     skin: neighbour-list skin [m] (None: 0.4 x the largest radius); max_neighbors: slots per particle
         (None: 16 for equal spheres, more for polydisperse); max_overlap: stop when an overlap exceeds this
@@ -51,6 +70,7 @@ class Options:
     damping: str = "restitution"
     damping_reference_speed: float | None = None
     rolling: str = "epsd2"
+    tangential: str = field(default_factory=lambda: _DEFAULTS["tangential"])
     specialize: bool = True
     skin: float | None = None
     max_neighbors: int | None = None
@@ -67,6 +87,7 @@ class Options:
         name = "Simulation: {}".format  # the options are given to Simulation; messages say so
         ck.choice(name("integrator"), self.integrator, (None,) + INTEGRATORS)
         ck.choice(name("rolling"), self.rolling, ("cdt", "epsd2"))
+        ck.choice(name("tangential"), self.tangential, ("incremental", "total"))
         ck.choice(name("precision"), self.precision, ("float32", "float64"))
         ck.choice(name("damping"), self.damping, ("restitution", "viscous"))
         ck.flag(name("use_graph"), self.use_graph)

@@ -122,7 +122,7 @@ class Simulation:
         ids = np.arange(scene.num_spheres) if _restore is None else np.asarray(_restore["ids"], dtype=np.int64)
         scene = scene.reordered(order)
         self.model = Model(scene, precision, o.damping, self.device, o.rolling, o.specialize, capacity,
-                           None if _restore is None else _restore["radius_range"], o.wall_loads)
+                           None if _restore is None else _restore["radius_range"], o.wall_loads, o.tangential)
         np_s = np.float64 if precision == "float64" else np.float32
         auto_dt, self.rayleigh_time = automatic_dt(self.model, design)
         if dt is None:

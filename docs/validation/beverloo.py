@@ -2,7 +2,7 @@
 
     python docs/validation/beverloo.py            # writes docs/validation/beverloo.json and prints a table
     python docs/validation/beverloo.py steady     # one orifice for longer: the rate while the fill drops
-    python docs/validation/beverloo.py square     # the same with square orifices of side D (beverloo_square.json)
+    python docs/validation/beverloo.py square     # square orifices of side L, five sizes (beverloo_square.json)
 
 A flat-bottomed square silo (side 32 mm, planes) on a plate with a circular orifice of diameter D (a
 48-gon in a mesh), gated until the loose fill has settled, then opened
@@ -13,7 +13,10 @@ the fill drops (Janssen: the pressure at the orifice saturates) is the ratio of 
 and second halves of that range.
 
 Beverloo (1961): W = C rho_b sqrt(g) (D - k d)^(5/2), with rho_b the bed's bulk density. W^(2/5) is then
-linear in D: a straight-line fit over the three orifices gives C and k. Published ranges
+linear in D: a straight-line fit over the orifices gives C and k. A square orifice of side L follows the
+same law written with the orifice's area and hydraulic diameter, both reduced by the empty annulus k d
+(Nedderman 1992, §10.3: W ~ rho_b sqrt(g) A' sqrt(D_h')): for a circle A' sqrt(D_h') = (pi/4)(D - k d)^(5/2),
+for a square (L - k d)^(5/2), so W = (4/pi) C rho_b sqrt(g) (L - k d)^(5/2) with the same C and k. Published ranges
 (Nedderman, *Statics and Kinematics of Granular Materials*, 1992, §10.3): C = 0.55 to 0.65, k = 1.2 to
 3 (about 1.5 for spheres). With D/d of 5 to 8 these orifices sit where the law starts to hold.
 """
@@ -28,6 +31,7 @@ from warp_dem.scenes.equipment import silo_scene
 
 HALF, RADIUS, SPHERES = 0.016, 0.75e-3, 12000
 SIDES = (0.0075, 0.009, 0.0105)  # m, orifice diameters: D/d = 5, 6, 7; the silo is 3 D wide or more
+SQUARE_SIDES = (0.0075, 0.00825, 0.009, 0.00975, 0.0105)  # m, sides L: L/d = 5 to 7 in five steps
 
 
 def discharge(side: float, settle: float = 0.4, window: float = 0.3, round_orifice: bool = True) -> dict:
@@ -51,17 +55,21 @@ def discharge(side: float, settle: float = 0.4, window: float = 0.3, round_orifi
 
 
 def main(round_orifice: bool = True):
-    runs = [discharge(side, round_orifice=round_orifice) for side in SIDES]
+    sides, window = (SIDES, 0.3) if round_orifice else (SQUARE_SIDES, 0.4)
+    runs = []
+    for side in sides:
+        runs.append(discharge(side, window=window, round_orifice=round_orifice))
+        print(f"L = {1e3 * side:.2f} mm: W = {1e3 * runs[-1]['rate']:.2f} g/s", flush=True)
     d = 2 * RADIUS
     D = np.array([r["side"] for r in runs])
     W = np.array([r["rate"] for r in runs])
     rho_b = float(np.mean([r["bulk_density"] for r in runs]))
     slope, intercept = np.polyfit(D, W**0.4, 1)
-    C = slope**2.5 / (rho_b * np.sqrt(9.81))
+    C = slope**2.5 / (rho_b * np.sqrt(9.81)) * (1.0 if round_orifice else np.pi / 4.0)  # see the docstring
     k = -intercept / (slope * d)
     out = {"runs": runs, "C": float(C), "k": float(k), "bulk_density": rho_b, "C_range": [0.55, 0.65],
            "k_range": [1.2, 3.0]}
-    out["orifice"] = "round, diameter D" if round_orifice else "square, side D"
+    out["orifice"] = "round, diameter D" if round_orifice else "square, side L: W = (4/pi) C rho_b sqrt(g) (L - k d)^(5/2)"
     name = "beverloo.json" if round_orifice else "beverloo_square.json"
     Path(__file__).with_name(name).write_text(json.dumps(out, indent=1))
     for r in runs:

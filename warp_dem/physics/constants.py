@@ -50,6 +50,7 @@ def contact_geometry_struct(scalar):
         overlap: scalar  # delta > 0 [m]
         v_contact: vec3  # contact-point velocity of i relative to the partner or wall [m/s] (the spring's)
         v_damp: vec3  # the same, as the dashpots see it [m/s]
+        twist: scalar  # the pair's rotation about the normal over this step [rad], (w_i + w_j)/2 . n dt
         r_eff: scalar  # R* [m] (R for a wall)
         m_eff: scalar  # m* [kg] (m for a wall)
 

@@ -42,7 +42,7 @@ def make_force_kernel(features: Features, predicted: bool = False):
     """``predicted``: the dashpots see the predicted full-step velocities ("verlet_predicted")."""
     scalar, vec3, pvec = features.scalar, features.vec3, features.pair_constants
     friction, single = features.friction, features.single_material
-    contact_law = make_contact_law(scalar, friction, features.damping)
+    contact_law = make_contact_law(scalar, friction, features.damping, features.tangential)
     geometry = contact_geometry_struct(scalar)
     rolling = bool(features.rolling)
     spring = features.rolling_history  # the rolling model keeps a spring per contact (epsd2)
@@ -120,8 +120,9 @@ def make_force_kernel(features: Features, predicted: bool = False):
             # contact torques conserve angular momentum exactly
             arm_i = ri - scalar(0.5) * overlap
             arm_j = rj - scalar(0.5) * overlap
+            w_j = angular_velocities[j]
             if wp.static(friction):
-                v_c = v_c + wp.cross(arm_i * w + arm_j * angular_velocities[j], n)
+                v_c = v_c + wp.cross(arm_i * w + arm_j * w_j, n)
             v_cd = v_c
             if wp.static(predicted):
                 v_cd = v_d - velocities_predicted[j]
@@ -137,6 +138,9 @@ def make_force_kernel(features: Features, predicted: bool = False):
             g.v_damp = v_cd
             g.r_eff = ri * rj / (ri + rj)
             g.m_eff = mi * mj / (mi + mj)
+            g.twist = zero
+            if wp.static(friction):  # the pair's mean spin about n turns the spring with it
+                g.twist = scalar(0.5) * wp.dot(w + w_j, n) * dt
             f_n, f_t, xi = contact_law(g, c, xi_old, v_ref, dt)
             if wp.static(friction):
                 contact_history[base + k] = xi
@@ -151,7 +155,7 @@ def make_force_kernel(features: Features, predicted: bool = False):
                 m_old = xi_zero
                 if wp.static(spring):
                     m_old = contact_rolling[base + k]
-                m_r, m_hist = rolling_law(n, overlap, w - angular_velocities[j], m_old, ri * rj / (ri + rj), c.shear,
+                m_r, m_hist = rolling_law(n, overlap, w - w_j, m_old, ri * rj / (ri + rj), c.shear,
                                           f_n, c.rolling_friction, dt)
                 if wp.static(spring):
                     contact_rolling[base + k] = m_hist

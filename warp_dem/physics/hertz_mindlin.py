@@ -17,6 +17,21 @@ Damping, form "viscous" (the seed paper's constant coefficient): c_n = gamma m* 
 Tangential (Mindlin 1949, no-slip): k_t = 8 G* sqrt(R* delta); the spring xi integrates v_t dt over the
     contact's life, is first rotated into the current tangent plane keeping its length (Luding 2008),
     F_t = -k_t xi - c_t v_t with c_t = 2 sqrt(5/6)|beta| sqrt(k_t m*) (restitution form) or gamma m*.
+Tangential form "total" (LIGGGHTS ``history``, LAMMPS ``mindlin``): F_t = -k_t(delta) xi with xi the
+    whole displacement, so at fixed xi the force follows k_t up and down with the overlap, and a loop
+    that shears at low overlap and unshears at high overlap returns more work than it took
+    (physics-reference §3.5). Form "incremental" (Thornton et al. 2013; LIGGGHTS
+    ``incremental_history`` with its unloading rescale): the force is integrated, F_t <- F_t - k_t v_t dt
+    with the current k_t; while the overlap grows the stored force is kept, while it shrinks it is scaled
+    by k_t(delta)/k_t(delta_old). Kept here in displacement units, xi = -F_t/k_t: on loading the stored
+    xi is scaled by k_t(delta_old)/k_t(delta) = sqrt(delta_old/delta) (the force stays), on unloading
+    it is kept (the force falls with k_t). The stored energy |F_t|^2/(2 k_t) then never rises without
+    work: kept force, larger k_t; scaled force, k_t and energy fall together; a cap only lowers it. The
+    previous overlap is delta - (v_c . n) dt, from the contact's normal rate at the half step
+    (second-order; any estimate keeps the law energy-safe, as the factor is <= 1 either way).
+Twist: the stored spring also turns about n by the pair's mean spin about n over the step,
+    theta = (w_i + w_j)/2 . n dt (Luding 2008's objective frame), so a pair twisted rigidly about its
+    normal keeps its spring fixed in the pair's frame; a wall's spin takes the partner's place.
 Coulomb: stick while |F_t| <= mu_s F_n; otherwise slide with |F_t| = mu_k F_n along the trial force,
     and the spring is rescaled to carry the capped force alone, xi = -F_t/k_t (as LIGGGHTS ``history``).
     Folding the dashpot into the spring instead (LAMMPS ``mindlin``, xi = -(F_t + c_t v_t)/k_t) stores a
@@ -29,22 +44,30 @@ import functools
 
 import warp as wp
 
+#: the forms of the tangential spring (see the module docstring)
+TANGENTIAL = ("incremental", "total")
+
 
 @functools.cache
 def make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "restitution",
-                  damper_velocity: bool = False):
+                  damper_velocity: bool = False, tangential: str = "incremental"):
     """Return ``pair_law(normal, overlap, v_contact, xi, r_eff, m_eff, youngs, shear, damping,
     mu_s, mu_k, v_ref, dt) -> (f_n, f_t, xi_new)`` for ``scalar`` (wp.float32 or wp.float64).
 
-    ``friction=False`` compiles the frictionless law (f_t = 0, no history); ``damping`` selects the form.
-    ``damper_velocity=True`` returns the law with one more argument after ``v_contact``: ``v_damp``, the
+    ``friction=False`` compiles the frictionless law (f_t = 0, no history); ``damping`` selects the form;
+    ``tangential`` the spring's form, "incremental" or "total" (see the module docstring).
+    ``damper_velocity=True`` returns the law with two more arguments after ``v_contact``: ``v_damp``, the
     contact velocity the dashpots see (e.g. a predicted full-step velocity), while the spring still
-    integrates ``v_contact`` (the half-step velocity, the exact mid-step displacement rate).
+    integrates ``v_contact`` (the half-step velocity, the exact mid-step displacement rate), and
+    ``twist`` [rad], the pair's rotation about n over this step (the plain law takes 0).
     """
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     viscous = damping == "viscous"
     if damping not in ("restitution", "viscous"):
         raise ValueError(f"damping={damping!r}; allowed: 'restitution', 'viscous'")
+    if tangential not in TANGENTIAL:
+        raise ValueError(f"tangential={tangential!r}; allowed: {', '.join(map(repr, TANGENTIAL))}")
+    incremental = tangential == "incremental"
 
     @wp.func
     def pair_law_split(
@@ -52,6 +75,7 @@ def make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "rest
         overlap: scalar,  # delta > 0 [m]
         v_contact: vec3,  # contact-point velocity of i relative to j [m/s]
         v_damp: vec3,  # the same, as seen by the dashpots [m/s]
+        twist: scalar,  # the pair's rotation about n over the step [rad]
         xi: vec3,  # tangential spring at the previous step [m]
         r_eff: scalar,  # R* [m]
         m_eff: scalar,  # m* [kg]
@@ -82,14 +106,21 @@ def make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "rest
         if wp.static(friction):
             v_t = v_contact - wp.dot(v_contact, normal) * normal
             v_t_damp = v_damp - v_n * normal
-            # rotate the stored spring into the current tangent plane, keeping its length
+            # rotate the stored spring into the current tangent plane and by the twist, keeping its length:
+            # xi + tan(theta) n x xi, rescaled, is xi turned by theta; tan(theta) = theta (1 + theta^2/3)
+            # to theta^5 (an error of 2e-10 rad for a step of one degree)
             xi_len = wp.length(xi)
-            xi_p = xi - wp.dot(xi, normal) * normal
+            turn = twist * (scalar(1.0) + twist * twist / scalar(3.0))
+            xi_p = xi - wp.dot(xi, normal) * normal + turn * wp.cross(normal, xi)
             xi_p_len = wp.length(xi_p)
             if xi_p_len > scalar(1.0e-6) * xi_len:
                 xi_p = xi_p * (xi_len / xi_p_len)
             else:  # the spring lay along the new normal: its projection is round-off, drop it
                 xi_p = vec3(zero, zero, zero)
+            if wp.static(incremental):
+                overlap_old = overlap - wp.dot(v_contact, normal) * dt
+                if overlap_old > zero and overlap_old < overlap:  # loading: the stored force is kept
+                    xi_p = xi_p * wp.sqrt(overlap_old / overlap)
             xi_new = xi_p + v_t * dt
             k_t = scalar(8.0) * shear * a
             if wp.static(not viscous):
@@ -121,14 +152,15 @@ def make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "rest
         v_ref: scalar,
         dt: scalar,
     ):
-        return pair_law_split(normal, overlap, v_contact, v_contact, xi, r_eff, m_eff, youngs, shear, damping,
-                              mu_s, mu_k, v_ref, dt)
+        return pair_law_split(normal, overlap, v_contact, v_contact, scalar(0.0), xi, r_eff, m_eff, youngs, shear,
+                              damping, mu_s, mu_k, v_ref, dt)
 
     return pair_law
 
 
 @functools.cache
-def make_contact_law(scalar=wp.float32, friction: bool = True, damping: str = "restitution"):
+def make_contact_law(scalar=wp.float32, friction: bool = True, damping: str = "restitution",
+                     tangential: str = "incremental"):
     """Return ``contact_law(g: ContactGeometry, c: PairConstants, xi, v_ref, dt) -> (f_n, f_t, xi_new)``:
     ``pair_law`` applied to a contact's geometry and its pair's constants, the one law that sphere pairs,
     planes and mesh triangles share."""
@@ -136,11 +168,11 @@ def make_contact_law(scalar=wp.float32, friction: bool = True, damping: str = "r
 
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     geometry, constants = contact_geometry_struct(scalar), pair_constants_struct(scalar)
-    law = make_pair_law(scalar, friction, damping, damper_velocity=True)
+    law = make_pair_law(scalar, friction, damping, damper_velocity=True, tangential=tangential)
 
     @wp.func
     def contact_law(g: geometry, c: constants, xi: vec3, v_ref: scalar, dt: scalar):
-        return law(g.normal, g.overlap, g.v_contact, g.v_damp, xi, g.r_eff, g.m_eff, c.youngs, c.shear, c.damping,
-                   c.static_friction, c.friction, v_ref, dt)
+        return law(g.normal, g.overlap, g.v_contact, g.v_damp, g.twist, xi, g.r_eff, g.m_eff, c.youngs, c.shear,
+                   c.damping, c.static_friction, c.friction, v_ref, dt)
 
     return contact_law

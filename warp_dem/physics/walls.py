@@ -15,7 +15,7 @@ from .hertz_mindlin import make_pair_law
 
 @functools.cache
 def make_plane_law(scalar=wp.float32, friction: bool = True, damping: str = "restitution",
-                   damper_velocity: bool = False):
+                   damper_velocity: bool = False, tangential: str = "incremental"):
     """Return ``plane_law(x, radius, mass, v, w, plane_point, plane_normal, xi, youngs, shear,
     damping, mu_s, mu_k, v_ref, dt) -> (overlap, n, f_n, f_t, xi_new)``.
 
@@ -24,7 +24,7 @@ def make_plane_law(scalar=wp.float32, friction: bool = True, damping: str = "res
     the dashpots see (see ``make_pair_law``).
     """
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
-    pair_law = make_pair_law(scalar, friction, damping, damper_velocity=True)
+    pair_law = make_pair_law(scalar, friction, damping, damper_velocity=True, tangential=tangential)
     wall_geometry = make_wall_geometry(scalar)
 
     @wp.func
@@ -49,12 +49,13 @@ def make_plane_law(scalar=wp.float32, friction: bool = True, damping: str = "res
     ):
         zero = scalar(0.0)
         g = wall_geometry(x, radius, mass, v, w, v_damp, w_damp, plane_point, plane_normal)
+        twist = scalar(0.5) * wp.dot(w, g.normal) * dt  # the mean spin of the sphere and the wall at rest
         f_n = zero
         f_t = vec3(zero, zero, zero)
         xi_new = vec3(zero, zero, zero)
         if g.overlap > zero:
-            f_n, f_t, xi_new = pair_law(g.normal, g.overlap, g.v_contact, g.v_damp, xi, radius, mass, youngs, shear,
-                                        damping, mu_s, mu_k, v_ref, dt)
+            f_n, f_t, xi_new = pair_law(g.normal, g.overlap, g.v_contact, g.v_damp, twist, xi, radius, mass, youngs,
+                                        shear, damping, mu_s, mu_k, v_ref, dt)
         return g.overlap, g.normal, f_n, f_t, xi_new
 
     if damper_velocity:
@@ -134,6 +135,7 @@ def make_wall_geometry(scalar=wp.float32):
         g.v_damp = v_damp + radius * wp.cross(w_damp, g.normal)
         g.r_eff = radius
         g.m_eff = mass
+        g.twist = scalar(0.0)  # set by the caller, who knows dt and the wall's spin
         return g
 
     return wall_geometry
@@ -141,7 +143,7 @@ def make_wall_geometry(scalar=wp.float32):
 
 @functools.cache
 def make_wall_contact(scalar=wp.float32, friction: bool = True, damping: str = "restitution", rolling: str = "",
-                      max_overlap_check: bool = True):
+                      tangential: str = "incremental"):
     """Return ``wall_contact(i, x, radius, mass, v, w, v_damp, w_damp, v_wall, w_wall, point, normal,
     overlap, c, xi, m_old, v_ref, dt, max_overlap, status) -> (f, torque, couple, xi_new, m_new)``: one
     sphere-wall contact, the same for planes and mesh triangles. The tangent plane through ``point`` with
@@ -156,7 +158,7 @@ def make_wall_contact(scalar=wp.float32, friction: bool = True, damping: str = "
 
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     constants = pair_constants_struct(scalar)
-    contact_law = make_contact_law(scalar, friction, damping)
+    contact_law = make_contact_law(scalar, friction, damping, tangential)
     wall_geometry = make_wall_geometry(scalar)
     rolling_law = make_rolling_law(scalar, rolling or "cdt")
     rolls = bool(rolling)
@@ -168,6 +170,7 @@ def make_wall_contact(scalar=wp.float32, friction: bool = True, damping: str = "
         zero = scalar(0.0)
         g = wall_geometry(x, radius, mass, v - v_wall, w, v_damp - v_wall, w_damp, point, normal)
         g.overlap = overlap
+        g.twist = scalar(0.5) * wp.dot(w + w_wall, g.normal) * dt  # the mean spin of sphere and wall about n
         f_n, f_t, xi_new = contact_law(g, c, xi, v_ref, dt)
         if overlap > radius:
             wp.atomic_max(status, dg.WALL_PARTICLE, i + 1)

@@ -2,7 +2,8 @@
 
 Methods (``plan.ALL_METHODS``): integrator (verlet, verlet_predicted, euler = symplectic Euler) x
 precision (float64, float32) x damping form (restitution, viscous) x neighbour policy (skin lists, or
-a rebuild every step = skin 0), each run at dt/t_R from 0.02 to 2 on five benchmarks:
+a rebuild every step = skin 0) x tangential spring (incremental, total: the latter on the two
+benchmarks it can change, rebound and packing), each run at dt/t_R from 0.02 to 2 on five benchmarks:
 
 * single contacts (Chung & Ooi, ``validation/chung_ooi.py``), dt as a fraction of the Rayleigh time of
   the case's material, six contact-start phases each: restitution error (test 3, e = 0.5), contact

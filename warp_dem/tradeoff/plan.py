@@ -1,7 +1,7 @@
 """What the trade-off sweep runs: the method choices, the dt grid, the benchmarks and their tolerances.
 
 A *method* is one combination of the numerical choices a user makes (integrator, precision, damping
-form, neighbour policy); a *run* is one benchmark with one method at one dt/t_R. Every run is
+form, neighbour policy, tangential spring form); a *run* is one benchmark with one method at one dt/t_R. Every run is
 independent, so a sweep is a flat list of ``RunSpec`` that the executor farms out to processes.
 """
 
@@ -14,6 +14,10 @@ INTEGRATORS = ("verlet", "verlet_predicted", "euler")
 PRECISIONS = ("float64", "float32")
 DAMPINGS = ("restitution", "viscous")
 NEIGHBOURS = ("skin", "every-step")  # skin lists (the default skin) or a rebuild every step (skin = 0)
+TANGENTIALS = ("incremental", "total")  # the tangential spring's form (physics/hertz_mindlin.py)
+#: the benchmarks whose result the tangential form can change (the others have no tangential spring:
+#: normal impacts, a frictionless gas), so "total" runs only on these
+TANGENTIAL_BENCHMARKS = ("rebound", "packing")
 
 #: dt / t_R from 0.02 to 2, log-spaced, 8 points per decade (every other point: 4 per decade)
 DT_FINE = tuple(float(f"{0.02 * 10 ** (k / 8):.3g}") for k in range(17))
@@ -51,10 +55,11 @@ class Method:
     precision: str = "float64"
     damping: str = "restitution"
     neighbours: str = "skin"
+    tangential: str = "incremental"
 
     def sim_options(self) -> dict:
         """Simulation keyword arguments (precision is passed separately)."""
-        opts = {"integrator": self.integrator, "damping": self.damping}
+        opts = {"integrator": self.integrator, "damping": self.damping, "tangential": self.tangential}
         if self.neighbours == "every-step":
             opts["skin"] = 0.0
         return opts
@@ -62,11 +67,13 @@ class Method:
     @property
     def label(self) -> str:
         short = {"float64": "f64", "float32": "f32", "restitution": "rest", "viscous": "visc", "skin": "skin",
-                 "every-step": "rebuild"}
-        return f"{self.integrator}/{short[self.precision]}/{short[self.damping]}/{short[self.neighbours]}"
+                 "every-step": "rebuild", "incremental": "incr", "total": "total"}
+        return (f"{self.integrator}/{short[self.precision]}/{short[self.damping]}/{short[self.neighbours]}/"
+                f"{short[self.tangential]}")
 
 
-ALL_METHODS = tuple(Method(*c) for c in itertools.product(INTEGRATORS, PRECISIONS, DAMPINGS, NEIGHBOURS))
+ALL_METHODS = tuple(Method(*c) for c in itertools.product(INTEGRATORS, PRECISIONS, DAMPINGS, NEIGHBOURS,
+                                                          TANGENTIALS))
 BASELINE = Method("verlet", "float32", "restitution", "skin")  # the package defaults
 REFERENCE = Method("verlet", "float64", "restitution", "skin")  # the packing reference (per damping form)
 
@@ -125,9 +132,12 @@ def full_sweep() -> list[RunSpec]:
     runs = []
     for m in ALL_METHODS:
         for b in SINGLE_CONTACT:
+            if m.tangential != "incremental" and b not in TANGENTIAL_BENCHMARKS:
+                continue
             runs += [RunSpec(b, m, f) for f in ((DT_LOW + DT_FINE) if b == "restitution" else DT_FINE)]
         every = m.neighbours == "every-step"
-        runs += [RunSpec("energy", m, f) for f in (DT_FINE[6:] if every else DT_FINE)]
+        if m.tangential == "incremental":
+            runs += [RunSpec("energy", m, f) for f in (DT_FINE[6:] if every else DT_FINE)]
         runs += [RunSpec("packing", m, f) for f in (DT_COARSE[3:] if every else DT_COARSE)]
     for d in DAMPINGS:
         runs += [RunSpec("packing", replace(REFERENCE, damping=d), DT_FINE[0], realization=k)
@@ -143,8 +153,9 @@ def quick_sweep() -> list[RunSpec]:
     other = Method("euler", "float32", "viscous", "every-step")
     runs = [RunSpec("restitution", m, 0.1, q), RunSpec("restitution", m, 2.0, q), RunSpec("restitution", other, 0.1, q),
             RunSpec("duration", m, 0.1, q), RunSpec("duration", m, 0.632, q), RunSpec("duration", m, 2.0, q),
-            RunSpec("rebound", m, 0.1, q),
+            RunSpec("rebound", m, 0.1, q), RunSpec("rebound", replace(m, tangential="total"), 0.1, q),
             RunSpec("energy", m, 0.1, q), RunSpec("energy", m, 2.0, q),
             RunSpec("packing", m, 0.05, q), RunSpec("packing", m, 0.05, q, realization=1),
-            RunSpec("packing", m, 0.1, q), RunSpec("packing", m, 2.0, q)]
+            RunSpec("packing", m, 0.1, q), RunSpec("packing", replace(m, tangential="total"), 0.1, q),
+            RunSpec("packing", m, 2.0, q)]
     return runs

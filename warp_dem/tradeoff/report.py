@@ -15,7 +15,7 @@ SHORT = {"restitution": "restitution (T3)", "duration": "duration (T1)", "reboun
 
 
 def method_of(r: dict) -> Method:
-    return Method(r["integrator"], r["precision"], r["damping"], r["neighbours"])
+    return Method(r["integrator"], r["precision"], r["damping"], r["neighbours"], r.get("tangential", "incremental"))
 
 
 def by_method(rows, benchmark) -> dict:
@@ -171,7 +171,8 @@ def factor_ratios(rows, benchmark="packing") -> list[str]:
     out = []
     for field, pairs in (("neighbours", [("every-step", "skin")]), ("precision", [("float64", "float32")]),
                          ("damping", [("viscous", "restitution")]),
-                         ("integrator", [("verlet_predicted", "verlet"), ("euler", "verlet")])):
+                         ("integrator", [("verlet_predicted", "verlet"), ("euler", "verlet")]),
+                         ("tangential", [("total", "incremental")])):
         for a, b in pairs:
             ratios = []
             for (m, dt), r in index.items():

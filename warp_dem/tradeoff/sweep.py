@@ -19,7 +19,7 @@ import numpy as np
 from ..files import atomic_path
 from .plan import ENERGY_GAIN_E, ENERGY_GAIN_GAS, REFERENCE, TOLERANCES, RunSpec
 
-COLUMNS = ("benchmark", "integrator", "precision", "damping", "neighbours", "dt_over_tR", "dt_s", "error",
+COLUMNS = ("benchmark", "integrator", "precision", "damping", "neighbours", "tangential", "dt_over_tR", "dt_s", "error",
            "error_kind", "particle_steps_per_s", "wall_s_per_sim_s", "classification", "reason",
            "tolerance", "particles", "steps", "wall_s", "cpu_particle_steps_per_s", "cpu_s_per_sim_s",
            "dt_over_tc", "mean_signed_error", "mean_abs_error", "detail")
@@ -153,6 +153,7 @@ def build_rows(results) -> tuple[list[dict], dict]:
         rows.append({
             "benchmark": spec.benchmark + ("_reference" if spec.realization else ""),
             "integrator": m.integrator, "precision": m.precision, "damping": m.damping, "neighbours": m.neighbours,
+            "tangential": m.tangential,
             "dt_over_tR": spec.dt_ratio, "dt_s": raw.get("dt", float("nan")), "error": error,
             "error_kind": TOLERANCES[spec.benchmark][1],
             "particle_steps_per_s": n * steps / secs if secs > 0 else float("nan"),
@@ -205,8 +206,8 @@ def references_from_rows(rows: list[dict]) -> dict:
     for r in rows:
         if not r["benchmark"].startswith("packing"):
             continue
-        if (r["integrator"], r["precision"], r["neighbours"]) != (REFERENCE.integrator, REFERENCE.precision,
-                                                                 REFERENCE.neighbours):
+        if (r["integrator"], r["precision"], r["neighbours"], r.get("tangential", "incremental")) != (
+                REFERENCE.integrator, REFERENCE.precision, REFERENCE.neighbours, REFERENCE.tangential):
             continue
         m = pat.match(r["detail"])
         if m:

@@ -16,6 +16,7 @@ import math
 import numpy as np
 import warp as wp
 
+from warp_dem.options import _DEFAULTS
 from warp_dem.physics.hertz_mindlin import make_pair_law
 from warp_dem.restitution import beta_no_tension
 
@@ -43,15 +44,16 @@ def _contact(restitution: float) -> dict:
 
 
 @functools.cache
-def _sequence_kernel(scalar):
+def _sequence_kernel(scalar, tangential):
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
-    law = make_pair_law(scalar, True, "restitution")
+    law = make_pair_law(scalar, True, "restitution", damper_velocity=True, tangential=tangential)
 
     @wp.kernel(module="unique")
     def sequence(
         normal: wp.array(dtype=vec3),  # (K,) unit, from i to j
         overlap: wp.array(dtype=scalar),  # (K,) m
         v_contact: wp.array(dtype=vec3),  # (K,) m/s, contact point of i relative to j
+        twist: wp.array(dtype=scalar),  # (K,) rad, the pair's rotation about n over each step
         xi_start: wp.array(dtype=vec3),  # (1,) m
         r_eff: scalar,
         m_eff: scalar,
@@ -67,8 +69,8 @@ def _sequence_kernel(scalar):
     ):
         h = xi_start[0]
         for k in range(normal.shape[0]):
-            fn, ft, h_new = law(normal[k], overlap[k], v_contact[k], h, r_eff, m_eff, youngs, shear, damping,
-                                mu_s, mu_k, scalar(1.0), dt)
+            fn, ft, h_new = law(normal[k], overlap[k], v_contact[k], v_contact[k], twist[k], h, r_eff, m_eff, youngs,
+                                shear, damping, mu_s, mu_k, scalar(1.0), dt)
             h = h_new
             f_n[k] = fn
             f_t[k] = ft
@@ -78,23 +80,27 @@ def _sequence_kernel(scalar):
 
 
 def run_sequence(normal, overlap, v_contact, xi_start=(0.0, 0.0, 0.0), restitution: float = 0.5,
-                 friction: float = FRICTION, dt: float = DT, precision: str = "float64") -> dict:
-    """Call the pair law once per row of ``normal`` (K, 3), ``overlap`` (K,), ``v_contact`` (K, 3),
-    carrying the spring. Returns float64 arrays f_n (K,), f_t (K, 3), xi (K, 3)."""
+                 friction: float = FRICTION, dt: float = DT, precision: str = "float64", twist=None,
+                 tangential: str | None = None) -> dict:
+    """Call the pair law once per row of ``normal`` (K, 3), ``overlap`` (K,), ``v_contact`` (K, 3) and
+    ``twist`` (K,) [rad] (default 0), carrying the spring; ``tangential``: the spring's form (default:
+    the package's). Returns float64 arrays f_n (K,), f_t (K, 3), xi (K, 3)."""
     scalar = wp.float64 if precision == "float64" else wp.float32
     vec3 = wp.vec3d if precision == "float64" else wp.vec3
     npt = np.float64 if precision == "float64" else np.float32
     wp.init()
     normal = np.asarray(normal, dtype=np.float64)
     k = len(normal)
+    twist = np.zeros(k) if twist is None else np.asarray(twist, dtype=np.float64)
     c = _contact(restitution)
     out_fn = wp.zeros(k, dtype=scalar, device="cpu")
     out_ft = wp.zeros(k, dtype=vec3, device="cpu")
     out_xi = wp.zeros(k, dtype=vec3, device="cpu")
-    wp.launch(_sequence_kernel(scalar), dim=1, device="cpu", inputs=[
+    wp.launch(_sequence_kernel(scalar, tangential or _DEFAULTS["tangential"]), dim=1, device="cpu", inputs=[
         wp.array(normal.astype(npt), dtype=vec3, device="cpu"),
         wp.array(np.asarray(overlap, dtype=npt), dtype=scalar, device="cpu"),
         wp.array(np.asarray(v_contact, dtype=npt), dtype=vec3, device="cpu"),
+        wp.array(twist.astype(npt), dtype=scalar, device="cpu"),
         wp.array(np.asarray(xi_start, dtype=npt).reshape(1, 3), dtype=vec3, device="cpu"),
         scalar(c["r_eff"]), scalar(c["m_eff"]), scalar(c["youngs"]), scalar(c["shear"]), scalar(c["damping"]),
         scalar(friction), scalar(friction), scalar(dt), out_fn, out_ft, out_xi])
@@ -143,7 +149,10 @@ def _rigid_rotation(axis, total_deg: float, steps: int, load_steps: int, precisi
     normal = [n0] * (load_steps + 1) + [r @ n0 for r in rots]
     v_c = [np.array([u, 0.0, 0.0])] * load_steps + [np.zeros(3)]
     v_c += [np.zeros(3)] * steps
-    out = run_sequence(normal, np.full(len(normal), OVERLAP), v_c, dt=dt, precision=precision)
+    # the pair spins at rate * axis: its mean spin about n turns the spring by dtheta (axis . n) a step
+    a = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
+    twist = np.r_[np.zeros(load_steps + 1), dtheta * (np.asarray(normal[load_steps + 1:]) @ a)]
+    out = run_sequence(normal, np.full(len(normal), OVERLAP), v_c, dt=dt, precision=precision, twist=twist)
     ft0 = out["f_t"][load_steps]
     ft = out["f_t"][load_steps + 1:]
     rotated = np.array([r @ ft0 for r in rots])
@@ -166,11 +175,11 @@ def rigid_rotation(precision: str = "float64", quick: bool = False, total_deg: f
     """A loaded sticking contact (200 steps of tangential velocity, then |F_t| = 40 % of mu F_n with
     v_c = 0) rotated rigidly at 10 rad/s in steps of 0.1 degree (quick: 1 degree) through 90 degrees about
     three axes, with the contact points co-moving (v_c = 0, the exact rigid-body value at the common
-    contact point). The spring is rotated only by
-    the pair law's update (projection on the new tangent plane, length kept).
-    Rows: max | |F_t|/|F_t0| - 1 | <= 1e-6 for each axis; for the two tilts also the angle between F_t
-    and the rigidly rotated F_t0 <= 1e-6 rad. For the twist about n the projection leaves F_t fixed in
-    the lab frame: its direction error equals the twist angle (see ``rigid_rotation_kernel``)."""
+    contact point). The spring is turned only by the pair law's update: projection on the new tangent
+    plane and the twist term (the pair's mean spin about n), length kept.
+    Rows, for each axis: max | |F_t|/|F_t0| - 1 | <= 1e-6, the angle between F_t and the rigidly rotated
+    F_t0 <= 1e-6 rad (for the twist about n this needs the twist term: without it F_t stays in its
+    lab-frame direction and ends 90 degrees off, as in LIGGGHTS and LAMMPS), max |F_t . n|/|F_t0|."""
     steps = 90 if quick else 900
     rows, curves = [], {}
     name = "objectivity.rigid_rotation"
@@ -180,11 +189,10 @@ def rigid_rotation(precision: str = "float64", quick: bool = False, total_deg: f
                                1e-9))
         rows.append(result_row(name, f"{label}: max ||F_t|/|F_t0| - 1|", np.abs(r["magnitude_error"]).max(),
                                0.0, 1e-6, "abs"))
-        if not label.startswith("twist"):
-            rows.append(result_row(name, f"{label}: max angle(F_t, R F_t0) [rad]", r["direction_error"].max(),
-                                   0.0, 1e-6, "abs"))
-            rows.append(result_row(name, f"{label}: max |F_t . n|/|F_t0|", r["normal_error"].max(), 0.0, 1e-9,
-                                   "abs"))
+        rows.append(result_row(name, f"{label}: max angle(F_t, R F_t0) [rad]", r["direction_error"].max(),
+                               0.0, 1e-6, "abs"))
+        rows.append(result_row(name, f"{label}: max |F_t . n|/|F_t0|", r["normal_error"].max(), 0.0, 1e-9,
+                               "abs"))
         key = label.split()[0] + ("_xi" if "along xi" in label else "")
         curves[f"angle_deg_{key}"] = r["angle_deg"]
         curves[f"magnitude_error_{key}"] = r["magnitude_error"]
@@ -192,33 +200,10 @@ def rigid_rotation(precision: str = "float64", quick: bool = False, total_deg: f
     return rows, curves
 
 
-def rigid_rotation_kernel(precision: str = "float64", quick: bool = False, total_deg: float = 90.0):
-    """Known deviation (a row expected to FAIL): a rigid twist of the pair about the contact normal. The
-    force kernel's contact velocity of two spheres turning rigidly together is exactly zero (lever arms
-    R - delta/2 to the contact point, physics/forces.py), so tilts keep |F_t| and turn it with the pair
-    (``rigid_rotation``); but a twist about n leaves the projected spring in its lab-frame direction,
-    so F_t ends 90 degrees off the rotated F_t0. YADE's ScGeom::rotate adds a twist term; the
-    LIGGGHTS/LAMMPS updates of physics-reference §3.5 project only, as here.
-    """
-    steps = 90 if quick else 900
-    rows, curves = [], {}
-    name = "objectivity.rigid_rotation_kernel"
-    for label, axis in AXES.items():
-        if not label.startswith("twist"):
-            continue
-        r = _rigid_rotation(axis, total_deg, steps, LOAD_STEPS, precision)
-        rows.append(result_row(name, f"{label}: max angle(F_t, R F_t0) [rad]", r["direction_error"].max(),
-                               0.0, 1e-6, "abs"))
-        key = label.split()[0]
-        curves[f"angle_deg_{key}"] = r["angle_deg"]
-        curves[f"direction_error_{key}"] = r["direction_error"]
-    return rows, curves
-
-
 # --- load-unload at constant tangential displacement ---------------------------------------------
 
 def _cycle(load_fraction: float, low: float, high: float, cycles: int, per_cycle: int, load_steps: int,
-           precision: str):
+           precision: str, tangential: str):
     """Load the spring to ``load_fraction`` of mu F_n at delta0 (v_t along x, then one step at rest),
     then cycle delta0 -> high delta0 -> low delta0 -> delta0 (cosine legs) ``cycles`` times with v_t = 0.
     The contact velocity carries the normal rate, v_c = (d delta/dt) n, and the dashpots are off
@@ -232,10 +217,13 @@ def _cycle(load_fraction: float, low: float, high: float, cycles: int, per_cycle
     # delta0 -> high -> delta0 -> low -> delta0 over one cycle: sine of the phase, asymmetric amplitudes
     sn = np.sin(2.0 * np.pi * s)
     delta = OVERLAP * (1.0 + np.where(sn > 0.0, (high - 1.0) * sn, (1.0 - low) * sn))
-    rate = np.gradient(np.concatenate([[OVERLAP], delta]), DT)[1:]
+    # the normal rate of step k is (delta_k - delta_k-1)/dt, as in a simulation: the force pass sees the
+    # velocity of the drift that has just moved the spheres (the incremental form reads delta_old from it)
+    rate = np.diff(np.concatenate([[OVERLAP], delta])) / DT
     overlap = np.concatenate([np.full(load_steps + 1, OVERLAP), delta])
     v_c = np.concatenate([np.tile([u, 0.0, 0.0], (load_steps, 1)), np.zeros((1, 3)), rate[:, None] * n0])
-    out = run_sequence(np.tile(n0, (len(overlap), 1)), overlap, v_c, restitution=1.0, precision=precision)
+    out = run_sequence(np.tile(n0, (len(overlap), 1)), overlap, v_c, restitution=1.0, precision=precision,
+                       tangential=tangential)
     k_t = 8.0 * c["shear"] * np.sqrt(c["r_eff"] * overlap)
     xi = out["xi"][load_steps:]  # from the rest step on
     kt = k_t[load_steps:]
@@ -246,49 +234,64 @@ def _cycle(load_fraction: float, low: float, high: float, cycles: int, per_cycle
     ends = np.arange(1, cycles + 1) * per_cycle  # indices (into xi) of the cycle ends, delta = delta0
     return {"xi": xi, "energy": energy, "work": work, "ends": ends, "delta": overlap[load_steps:],
             "f_t": np.linalg.norm(out["f_t"][load_steps:], axis=1), "f_cap": FRICTION * out["f_n"][load_steps:],
-            "youngs": c["youngs"], "shear": c["shear"]}
+            "youngs": c["youngs"], "shear": c["shear"], "r_eff": c["r_eff"]}
 
 
-def load_unload(precision: str = "float64", quick: bool = False, cycles: int = 5):
+def load_unload(precision: str = "float64", quick: bool = False, cycles: int = 5, tangential: str | None = None):
     """Cycle the overlap of a loaded contact at constant tangential displacement (v_t = 0), e = 1.
 
-    elastic: |F_t| = 30 % of mu F_n at delta0, delta in [0.5, 1.5] delta0: the cap is never reached
-    (|F_t|/(mu F_n) ~ 1/delta peaks at 0.6), so the spring must return exactly to its start after every
-    cycle and the work integral sum F_s . d xi (F_s = k_t xi, the force on the spring) is zero.
+    elastic: |F_t| = 30 % of mu F_n at delta0, delta in [0.5, 1.5] delta0: the cap is never reached.
     slip: |F_t| = 80 % of mu F_n at delta0, delta in [0.4, 1.5] delta0: on the first unloading the cap
-    mu F_n ~ delta^(3/2) falls below k_t |xi| ~ delta^(1/2) and the spring is cut to
-    xi = mu F_n/k_t = mu E* delta/(6 G*) at delta_min; later cycles repeat without further slip.
-    Rows: the work integral <= 0 (its positive part against 0), the energy created over the cycles,
-    W_t(end) - W_t(start) (no work is done by the bodies since v_t = 0), positive part against 0, the
-    final spring against its start (elastic) or the prediction (slip), and cycle-to-cycle repeatability.
+    mu F_n ~ delta^(3/2) falls below the spring force and cuts it.
+    "total" form: F_t = k_t(delta) xi with xi fixed, so the elastic spring must return exactly to its
+    start after every cycle, and the work integral sum F_s . d xi (F_s = k_t xi) is zero; with slip the
+    spring is cut to xi = mu F_n/k_t = mu E* delta/(6 G*) at delta_min and later cycles repeat.
+    "incremental" form: the force is kept while the overlap grows and scaled by k_t/k_t,old while it
+    shrinks, so each cycle (delta0 -> high -> delta0 -> low -> delta0) multiplies it by sqrt(low/high):
+    elastic, |xi_end|/|xi_0| = (low/high)^(cycles/2); slip, the first unloading leaves mu F_n(delta_min),
+    which later cycles scale by sqrt(low/high) each.
+    Rows: the energy created over the cycles, W_t(end) - W_t(start) (no work is done by the bodies since
+    v_t = 0), positive part against 0, for both forms; then the form's own predictions above.
     5 cycles of 400 steps (quick: 2 of 100)."""
+    form = tangential or _DEFAULTS["tangential"]
     per_cycle = 100 if quick else 400
     cycles = 2 if quick else cycles
     rows, curves = [], {}
     for label, fraction, low, high in (("elastic", 0.3, 0.5, 1.5), ("slip", 0.8, 0.4, 1.5)):
-        r = _cycle(fraction, low, high, cycles, per_cycle, 10, precision)
+        r = _cycle(fraction, low, high, cycles, per_cycle, 10, precision, form)
         name = f"objectivity.load_unload[{label}]"
         xi0, xi, w0 = r["xi"][0], r["xi"], r["energy"][0]
         created = r["energy"][r["ends"][-1]] - w0
-        rows.append(result_row(name, "work integral sum F_s.dxi / W_t0, positive part", max(r["work"], 0.0) / w0,
-                               0.0, 1e-12, "abs"))
         rows.append(result_row(name, "energy created W_t(end) - W_t(0), / W_t0, positive part",
                                max(created, 0.0) / w0, 0.0, 1e-12, "abs"))
-        if label == "elastic":
+        end = np.linalg.norm(xi[r["ends"][-1]])
+        if form == "total":
+            rows.append(result_row(name, "work integral sum F_s.dxi / W_t0, positive part", max(r["work"], 0.0) / w0,
+                                   0.0, 1e-12, "abs"))
+        if form == "total" and label == "elastic":
             rows.append(result_row(name, "spring back at start |xi_end - xi_0|/|xi_0|",
                                    np.linalg.norm(xi[r["ends"][-1]] - xi0) / np.linalg.norm(xi0), 0.0, 1e-12, "abs"))
             rows.append(result_row(name, "max |F_t|/(mu F_n) over the cycles", float(np.max(r["f_t"] / r["f_cap"])),
                                    fraction / low, 1e-6))
-        else:
+        elif form == "total":
             predicted = FRICTION * r["youngs"] * low * OVERLAP / (6.0 * r["shear"])
-            rows.append(result_row(name, "spring after the cycles vs mu E* delta_min/(6 G*) [m]",
-                                   np.linalg.norm(xi[r["ends"][-1]]), predicted, 1e-6))
+            rows.append(result_row(name, "spring after the cycles vs mu E* delta_min/(6 G*) [m]", end, predicted,
+                                   1e-6))
             rows.append(result_row(name, "dissipated fraction 1 - W_t(end)/W_t0",
                                    -created / w0, 1.0 - (predicted / np.linalg.norm(xi0)) ** 2, 1e-6))
             if cycles > 1:
                 rows.append(result_row(name, "cycles repeat: |xi(end) - xi(end of cycle 1)|/|xi_0|",
                                        np.linalg.norm(xi[r["ends"][-1]] - xi[r["ends"][0]]) / np.linalg.norm(xi0),
                                        0.0, 1e-12, "abs"))
+        elif label == "elastic":
+            rows.append(result_row(name, "spring after the cycles |xi_end|/|xi_0| vs (low/high)^(cycles/2)",
+                                   end / np.linalg.norm(xi0), (low / high) ** (cycles / 2), 1e-6))
+        else:
+            k_t0 = 8.0 * r["shear"] * math.sqrt(r["r_eff"] * OVERLAP)
+            cap = FRICTION * 4.0 / 3.0 * r["youngs"] * math.sqrt(r["r_eff"]) * (low * OVERLAP) ** 1.5
+            predicted = cap / k_t0 * (low / high) ** ((cycles - 1) / 2)
+            rows.append(result_row(name, "spring after the cycles vs mu F_n(delta_min)/k_t0 (low/high)^((c-1)/2) [m]",
+                                   end, predicted, 1e-6))
         curves[f"delta_{label}"] = r["delta"]
         curves[f"xi_{label}"] = np.linalg.norm(xi, axis=1)
         curves[f"f_t_{label}"] = r["f_t"]
@@ -300,16 +303,21 @@ def load_unload(precision: str = "float64", quick: bool = False, cycles: int = 5
 # --- a closed loop in (delta, xi): tangential load at low overlap, unload at high overlap ------------
 
 def tangential_loop(precision: str = "float64", quick: bool = False, low: float = 0.5, high: float = 1.5,
-                    fraction: float = 0.5, loops: int = 2):
-    """Known deviation (a row expected to FAIL): the spring force -k_t(delta) xi follows the current
-    stiffness k_t ~ sqrt(delta) at fixed xi, so a closed loop that displaces tangentially by s at
-    delta_lo, raises the overlap to delta_hi at fixed xi, returns tangentially at delta_hi and lowers the
-    overlap again gives back more work than it took: energy created per loop = (k_hi - k_lo) s^2/2,
-    i.e. (sqrt(high/low) - 1) = 73 % of the work put in, with no slip (|F_t| <= 0.5 mu F_n) and e = 1.
-    (An incremental force F_t -= k_t dxi, with F_t scaled by k_t/k_t,old only while unloading, cannot
-    create energy this way; physics-reference §3.5.) Rows: the energy created per loop against the
-    model's own prediction (passes), and its positive part against 0 (fails).
-    The work done on the contact by the bodies is sum -F_t . dxi (trapezoidal; exact for a linear spring)."""
+                    fraction: float = 0.5, loops: int = 2, tangential: str = "incremental"):
+    """A closed non-proportional loop, no slip (|F_t| <= 0.5 mu F_n), e = 1: displace tangentially by s
+    at delta_lo, raise the overlap to delta_hi at fixed displacement, return tangentially at delta_hi,
+    lower the overlap again; twice. The work done on the contact by the bodies is
+    sum -(F_t,k-1 + F_t,k)/2 . v_t,k dt (trapezoidal along the bodies' tangential displacement).
+    "total" form (a known deviation of ``tangential="total"``, the LIGGGHTS/LAMMPS behaviour): the
+    spring force -k_t(delta) xi follows k_t ~ sqrt(delta) at fixed xi, so the loop gives back more work
+    than it took: energy created per loop = (k_hi - k_lo) s^2/2, (sqrt(high/low) - 1) = 73 % of the
+    work put in. Rows: that against the model's own prediction (passes), its positive part against 0
+    (fails).
+    "incremental" form: the force is kept while loading and scaled down with k_t while unloading
+    (physics-reference §3.5), so no loop creates energy; the first loop takes (k_hi - k_lo) s^2/2 from
+    the bodies. Rows: that against the prediction, and the positive part of the energy created per loop
+    against 0 (passes)."""
+    form = tangential
     legs = 50 if quick else 200
     n0 = np.array([0.0, 0.0, 1.0])
     c = _contact(1.0)
@@ -325,30 +333,42 @@ def tangential_loop(precision: str = "float64", quick: bool = False, low: float 
         v_c += [[u, 0.0, 0.0]] * legs
         up = d_lo + (d_hi - d_lo) * ramp
         overlap += list(up)
-        v_c += list(np.gradient(np.concatenate([[d_lo], up]), DT)[1:, None] * n0)
+        v_c += list(np.diff(np.concatenate([[d_lo], up]))[:, None] / DT * n0)  # (the drift's rate, as in _cycle)
         overlap += [d_hi] * legs
         v_c += [[-u, 0.0, 0.0]] * legs
         down = d_hi + (d_lo - d_hi) * ramp
         overlap += list(down)
-        v_c += list(np.gradient(np.concatenate([[d_hi], down]), DT)[1:, None] * n0)
+        v_c += list(np.diff(np.concatenate([[d_hi], down]))[:, None] / DT * n0)
     v_c = np.array(v_c)
     out = run_sequence(np.tile(n0, (len(overlap), 1)), np.array(overlap), v_c, restitution=1.0,
-                       precision=precision)
+                       precision=precision, tangential=form)
     ft = np.concatenate([np.zeros((1, 3)), out["f_t"]])
     xi = np.concatenate([np.zeros((1, 3)), out["xi"]])
-    w_in = -np.sum(0.5 * (ft[1:] + ft[:-1]) * np.diff(xi, axis=0), axis=1)  # work on the contact, per step
+    v_t = v_c - (v_c @ n0)[:, None] * n0
+    w_in = -np.sum(0.5 * (ft[1:] + ft[:-1]) * v_t * DT, axis=1)  # work on the contact, per step
     per_loop = 4 * legs
     created = -np.array([w_in[k * per_loop:(k + 1) * per_loop].sum() for k in range(loops)])
     put_in = 0.5 * k_lo * s**2
     predicted = 0.5 * (k_hi - k_lo) * s**2
     name = "objectivity.tangential_loop"
-    rows = [
-        result_row(name, "energy created per loop / work put in, vs the model's (k_hi - k_lo)/k_lo",
-                   created.mean() / put_in, predicted / put_in, 1e-6),
-        result_row(name, "energy created per loop / work put in, positive part (no creation)",
-                   max(created.max(), 0.0) / put_in, 0.0, 1e-9, "abs"),
-    ]
+    if form == "total":
+        rows = [result_row(name, "energy created per loop / work put in, vs the model's (k_hi - k_lo)/k_lo",
+                           created.mean() / put_in, predicted / put_in, 1e-6)]
+    else:
+        rows = [result_row(name, "work taken by the first loop / work put in, vs (k_hi - k_lo)/k_lo",
+                           -created[0] / put_in, predicted / put_in, 1e-6)]
+    rows.append(result_row(name, "energy created per loop / work put in, positive part (no creation)",
+                           max(created.max(), 0.0) / put_in, 0.0, 1e-9, "abs"))
     curves = {"delta": np.array(overlap), "xi": xi[1:, 0], "f_t": out["f_t"][:, 0],
               "cap_fraction": np.linalg.norm(out["f_t"], axis=1) / (FRICTION * out["f_n"]),
               "work_in_cumulative": np.cumsum(w_in)}
+    return rows, curves
+
+
+def tangential_loop_total(precision: str = "float64", quick: bool = False):
+    """Known deviation of ``tangential="total"`` (a row expected to FAIL): ``tangential_loop`` in that
+    form, which returns 73 % more work than it was given (see ``tangential_loop``)."""
+    rows, curves = tangential_loop(precision, quick, tangential="total")
+    for r in rows:
+        r["test"] = "objectivity.tangential_loop_total"
     return rows, curves

@@ -55,18 +55,18 @@ CASES = (
     Case("rolling stop", "kinematics", "rolling_stop", "rolling resistance: stop distance and time"),
     Case("rolling incline", "kinematics", "rolling_incline", "rolling resistance on an incline"),
     Case("closed box", "energy", "closed_box", "energy audit of spheres in a closed box"),
-    Case("rigid rotation", "objectivity", "rigid_rotation", "tangential history under a rigid rotation"),
+    Case("rigid rotation", "objectivity", "rigid_rotation", "tangential history under a rigid rotation and a twist"),
     Case("load-unload", "objectivity", "load_unload", "tangential load-unload cycles: no energy created"),
+    Case("tangential loop", "objectivity", "tangential_loop",
+         "incremental spring around a non-proportional loop: no energy created"),
     Case("mesh = plane", "walls", "mesh_plane", "a triangulated floor against the plane it tiles: same trajectory"),
     Case("edge, corner", "walls", "edge_corner", "impacts on a box mesh's convex edge and corner: one contact, e"),
     Case("moving plate", "walls", "moving_plate", "sphere on a moving plate and on a belt: slides, then rolls at 2V/7"),
     Case("drum", "walls", "drum", "sphere in a fast drum reaches rigid co-rotation"),
     Case("piston", "walls", "piston", "piston on a column: the load path closes at rest"),
-    _deviation("objectivity.rigid_rotation_kernel", "objectivity", "rigid_rotation_kernel",
-               "Known deviation (a row expected to FAIL): a rigid twist of the pair about the contact normal"),
-    _deviation("objectivity.tangential_loop", "objectivity", "tangential_loop",
-               "Known deviation (a row expected to FAIL): the total-form spring returns more work than it was given "
-               "around a non-proportional loop"),
+    _deviation("objectivity.tangential_loop_total", "objectivity", "tangential_loop_total",
+               "Known deviation of tangential='total' (a row expected to FAIL): the total-form spring returns "
+               "more work than it was given around a non-proportional loop"),
 )
 
 
