@@ -232,10 +232,9 @@ def ref_pair(c, friction, damping, tangential="incremental"):
     xi_proj = np.cross(n, np.cross(xi, n)) + (theta * (1.0 + theta**2 / 3.0))[:, None] * np.cross(n, xi)
     len_old, len_proj = _norm(xi), _norm(xi_proj)
     factor = np.divide(len_old, len_proj, out=np.ones(count), where=len_proj > 0.0)
-    if tangential == "incremental":
-        delta_old = delta - v_n * c["dt"]
-        loading = (delta_old > 0.0) & (delta_old < delta)
-        factor = factor * np.where(loading, np.sqrt(np.where(loading, delta_old, delta) / delta), 1.0)
+    if tangential == "incremental":  # sqrt(delta_old/delta) while loading, 1 unloading, 0 for a contact
+        delta_old = delta - v_n * c["dt"]  # that was open at the last step (delta_old <= 0)
+        factor = factor * np.sqrt(np.clip(delta_old / delta, 0.0, 1.0))
     xi_trial = xi_proj * factor[:, None] + v_t * c["dt"][:, None]
     f_trial = -k_t[:, None] * xi_trial - c_t[:, None] * v_t
     f_trial_len = _norm(f_trial)

@@ -4,7 +4,7 @@ and the law's energy property over random closed load paths (property-based).
 
 The law (physics/hertz_mindlin.py, physics-reference §3.5, Thornton et al. 2013): with the stored spring
 xi = -F_t/k_t, a step at overlap delta from delta_old = delta - (v_c . n) dt scales xi by
-sqrt(delta_old/delta) where 0 < delta_old < delta (loading: the force is kept) and keeps it otherwise
+sqrt(max(delta_old, 0)/delta) where delta_old < delta (loading: the force is kept) and keeps it otherwise
 (unloading: the force falls with k_t); then xi += v_t dt, F_t = -k_t xi, capped at mu F_n with the spring
 cut to carry the cap. Its stored energy |F_t|^2/(2 k_t) can then rise only by the work the bodies do,
 sum -(F_t,k-1 + F_t,k)/2 . v_t,k dt: around a closed path no energy is created.
@@ -29,8 +29,8 @@ def reference(overlap, v_c, dt, mu=obj.FRICTION, xi0=np.zeros(3)):
     for delta, v in zip(overlap, v_c):
         k_t = 8.0 * C["shear"] * math.sqrt(C["r_eff"] * delta)
         old = delta - v[2] * dt
-        if 0.0 < old < delta:
-            xi = xi * math.sqrt(old / delta)
+        if old < delta:
+            xi = xi * math.sqrt(max(old, 0.0) / delta)
         xi = xi + np.array([v[0], v[1], 0.0]) * dt
         f = -k_t * xi
         cap = mu * K_N * delta**1.5

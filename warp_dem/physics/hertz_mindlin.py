@@ -24,8 +24,8 @@ Tangential form "total" (LIGGGHTS ``history``, LAMMPS ``mindlin``): F_t = -k_t(d
     ``incremental_history`` with its unloading rescale): the force is integrated, F_t <- F_t - k_t v_t dt
     with the current k_t; while the overlap grows the stored force is kept, while it shrinks it is scaled
     by k_t(delta)/k_t(delta_old). Kept here in displacement units, xi = -F_t/k_t: on loading the stored
-    xi is scaled by k_t(delta_old)/k_t(delta) = sqrt(delta_old/delta) (the force stays), on unloading
-    it is kept (the force falls with k_t). The stored energy |F_t|^2/(2 k_t) then never rises without
+    xi is scaled by k_t(delta_old)/k_t(delta) = sqrt(delta_old/delta) (the force stays; 0 for a contact
+    that was open at the last step, delta_old <= 0), on unloading it is kept (the force falls with k_t). The stored energy |F_t|^2/(2 k_t) then never rises without
     work: kept force, larger k_t; scaled force, k_t and energy fall together; a cap only lowers it. The
     previous overlap is delta - (v_c . n) dt, from the contact's normal rate at the half step
     (second-order; any estimate keeps the law energy-safe, as the factor is <= 1 either way).
@@ -104,7 +104,8 @@ def make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "rest
         f_t = vec3(zero, zero, zero)
         xi_new = vec3(zero, zero, zero)
         if wp.static(friction):
-            v_t = v_contact - wp.dot(v_contact, normal) * normal
+            rate = wp.dot(v_contact, normal)  # d(delta)/dt over the step, from the drift's velocities
+            v_t = v_contact - rate * normal
             v_t_damp = v_damp - v_n * normal
             # rotate the stored spring into the current tangent plane and by the twist, keeping its length:
             # xi + tan(theta) n x xi, rescaled, is xi turned by theta; tan(theta) = theta (1 + theta^2/3)
@@ -113,14 +114,14 @@ def make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "rest
             turn = twist * (scalar(1.0) + twist * twist / scalar(3.0))
             xi_p = xi - wp.dot(xi, normal) * normal + turn * wp.cross(normal, xi)
             xi_p_len = wp.length(xi_p)
+            scale = zero  # (the spring lay along the new normal: its projection is round-off, drop it)
             if xi_p_len > scalar(1.0e-6) * xi_len:
-                xi_p = xi_p * (xi_len / xi_p_len)
-            else:  # the spring lay along the new normal: its projection is round-off, drop it
-                xi_p = vec3(zero, zero, zero)
+                scale = xi_len / xi_p_len
             if wp.static(incremental):
-                overlap_old = overlap - wp.dot(v_contact, normal) * dt
-                if overlap_old > zero and overlap_old < overlap:  # loading: the stored force is kept
-                    xi_p = xi_p * wp.sqrt(overlap_old / overlap)
+                # loading (delta_old = delta - rate dt < delta): the stored force is kept, xi scaled by
+                # sqrt(delta_old/delta); unloading: xi kept (the clamp gives 1), branch-free
+                scale = scale * wp.sqrt(wp.clamp(scalar(1.0) - rate * dt / overlap, zero, scalar(1.0)))
+            xi_p = xi_p * scale
             xi_new = xi_p + v_t * dt
             k_t = scalar(8.0) * shear * a
             if wp.static(not viscous):
