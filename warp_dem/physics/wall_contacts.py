@@ -19,8 +19,9 @@ Each step, after the pair forces, one kernel (``wall_pass``, a thread per sphere
 
 A new kind of wall is one more producer here; the consumer and the law stay as they are. The two
 stages share a launch (the records pass from one to the other through the record arrays, which stay
-readable for tests and diagnostics): as two kernels, the consumer's own pass over every sphere cost
-the 10,000-sphere pour 80 us a step, 6 %, mostly for spheres with no wall contact.
+readable for tests and diagnostics), and the slot loops run over the constant K_W (so they unroll),
+with a per-sphere word of the slots in use (a sphere off the walls reads one word, not K_W keys):
+in the 10,000-sphere pour the stage took 221 us a step as two kernels, 213 us as one, 165 us so.
 """
 
 import functools
