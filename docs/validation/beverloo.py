@@ -22,7 +22,9 @@ for a square (L - k d)^(5/2), so W = (4/pi) C rho_b sqrt(g) (L - k d)^(5/2) with
 The 32 mm silo is too narrow for that law at these sizes (Nedderman: the rate is independent of the
 silo only where its width exceeds the orifice by 30 d; here by 14-16 d): its five square orifices fit
 C = 0.42, k = 0.96. The 56 mm silo of ``square-wide`` (24,000 spheres, a 24 mm fill) meets the
-condition, and its three orifices fit C = 0.567, k = 1.49. Published ranges
+condition, and its three orifices fit C = 0.567, k = 1.49. Its 9 mm orifice discharged for 1 s
+(``steady-square``, four slices of 0.25 s) at 8.71 g/s in the first slice (the flow starting), then 11.45,
+11.82 and 11.68 g/s (within +-1.6 %) while about a tenth of the fill's mass left. Published ranges
 (Nedderman, *Statics and Kinematics of Granular Materials*, 1992, §10.3): C = 0.55 to 0.65, k = 1.2 to
 3 (about 1.5 for spheres). With D/d of 5 to 8 these orifices sit where the law starts to hold.
 """
