@@ -196,7 +196,7 @@ class Simulation:
         self._wall_pass = make_wall_pass_kernel(f, predicted) if (f.walls or f.meshes) else None
         self._wall_args = [m.particle_radius, m.particle_mass, m.particle_material, m.wall_constants, m.num_planes,
                            m.num_walls, m.mesh_vertices, m.mesh_triangles, m.triangle_group, m.triangle_wall,
-                           s(v_ref), s(self.dt), s(self.max_overlap), c.wall_contacts, c.triangle_capacity,
+                           s(v_ref), s(self.dt), s(self.max_overlap), c.triangle_capacity,
                            wl.plane_point, wl.plane_normal, wl.rotation, wl.translation, wl.enabled, wl.velocity,
                            wl.spin, wl.origin, wl.surface_velocity, st.positions, st.velocities,
                            st.angular_velocities, st.velocities_predicted, st.angular_velocities_predicted,

@@ -239,6 +239,7 @@ def make_wall_pass_kernel(features, predicted: bool = False):
     plane_records, mesh_records = make_wall_producers(scalar)
     wall_forces = make_wall_consumer(features, predicted)
     particle_motion = make_particle_motion(vec3, predicted)
+    K = dg.WALL_CONTACTS  # record slots per sphere, compiled in (the consumer's slot loops unroll over it)
 
     @wp.kernel(module="unique")
     def wall_pass(
@@ -256,7 +257,6 @@ def make_wall_pass_kernel(features, predicted: bool = False):
         v_ref: scalar,  # m/s, reference speed of the viscous damping form
         dt: scalar,  # s
         max_overlap: scalar,  # allowed overlap / radius before the run is stopped
-        record_capacity: int,  # K_W
         triangle_capacity: int,  # K_T
         # Walls now (wall_motion.WallState):
         plane_point: wp.array(dtype=vec3),  # (P,) m, world
@@ -300,18 +300,18 @@ def make_wall_pass_kernel(features, predicted: bool = False):
             return
         x = positions[i]
         ri = particle_radius[i]
-        base = i * record_capacity
+        base = i * K
         n = int(0)
         if wp.static(planes):
-            n = plane_records(x, ri, n, base, record_capacity, num_planes, plane_point, plane_normal, record_wall,
+            n = plane_records(x, ri, n, base, K, num_planes, plane_point, plane_normal, record_wall,
                               record_key, record_normal, record_overlap)
         if wp.static(meshes):
-            n = mesh_records(i, x, ri, n, base, record_capacity, num_planes, mesh_vertices, mesh_triangles,
+            n = mesh_records(i, x, ri, n, base, K, num_planes, mesh_vertices, mesh_triangles,
                              triangle_group, triangle_wall, triangle_capacity, wall_rotation, wall_translation,
                              wall_enabled, candidate_count, candidate_triangle, record_wall, record_key,
                              record_normal, record_overlap)
         record_count[i] = n
-        if n > record_capacity:
+        if n > K:
             wp.atomic_max(status, dg.WALL_CONTACT_COUNT, n)
             wp.atomic_max(status, dg.WALL_OVERFLOW_PARTICLE, i + 1)
         zero = scalar(0.0)
@@ -322,7 +322,7 @@ def make_wall_pass_kernel(features, predicted: bool = False):
         if n > 0:  # (most spheres of a pile touch no wall: their velocities are not read)
             v, w, v_d, w_d = particle_motion(i, velocities, angular_velocities, velocities_predicted,
                                              angular_velocities_predicted)
-        f_i, t_i = wall_forces(i, wp.min(n, record_capacity), base, x, ri, particle_mass[i], v, w,
+        f_i, t_i = wall_forces(i, wp.min(n, K), base, x, ri, particle_mass[i], v, w,
                                v_d, w_d, particle_material[i] * num_walls, wall_constants, num_walls, v_ref, dt,
                                max_overlap, wall_velocity, wall_angular_velocity, wall_origin, wall_surface_velocity,
                                record_wall, record_key, record_normal, record_overlap, wall_slots, wall_key,
