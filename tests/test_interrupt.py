@@ -63,7 +63,7 @@ def test_signal_during_demo_saves_the_frames(tmp_path, signum, status, said):
     # Every frame recorded is in the file, not only those up to the last periodic save (every 10th).
     assert d["frames"] >= 2 and d["frames"] == int(m.group(1))
     assert (d["frames"] - 1) / d["fps"] == pytest.approx(float(m.group(2)), rel=1e-3)
-    assert os.listdir(tmp_path) == ["drop.usdc"]  # no temporary left
+    assert sorted(os.listdir(tmp_path)) == ["drop.usdc", "drop.usdc.clips"] and not any(".tmp" in p.name for p in tmp_path.rglob("*"))  # no temporary left
 
 
 def _frame(i, n=4):
@@ -77,12 +77,17 @@ def test_leftover_temporaries_of_a_killed_run_are_removed(tmp_path):
     out = tmp_path / "run.usdc"
     ours, usds = tmp_path / ".run.usdc.tmp.usdc", tmp_path / ".run.usdc.tmp.Xy12Zq"
     unrelated = [tmp_path / ".other.usdc.tmp.usdc", tmp_path / "notes.txt", tmp_path / ".run.usdc.tmp.longer123"]
-    for p in [ours, usds, *unrelated]:
+    clips = tmp_path / "run.usdc.clips"  # and an earlier run's clips, which this run replaces
+    clips.mkdir()
+    old = [clips / "000000.usdc", clips / "000007.usdc", clips / ".000008.usdc.tmp.usdc", clips / "manifest.usda"]
+    kept = clips / "readme.txt"
+    for p in [ours, usds, *unrelated, *old, kept]:
         p.write_bytes(b"half a file")
     with UsdWriter(out, np.ones(4)) as w:
-        assert not ours.exists() and not usds.exists()
+        assert not ours.exists() and not usds.exists() and not any(p.exists() for p in old)
         w.write_frame(*_frame(0))
-    assert sorted(os.listdir(tmp_path)) == sorted(p.name for p in [out, *unrelated])
+    assert sorted(os.listdir(tmp_path)) == sorted(p.name for p in [out, clips, *unrelated])
+    assert sorted(os.listdir(clips)) == ["000000.usdc", "manifest.usda", "readme.txt"]
     assert read_usd(out)["frames"] == 1
 
 
@@ -98,4 +103,4 @@ def test_temporary_name_matches_a_killed_save(tmp_path, monkeypatch):
     monkeypatch.setattr("warp_dem.usd.os.replace", spy)
     with UsdWriter(tmp_path / "run.usdc", np.ones(4)) as w:
         w.write_frame(*_frame(0))
-    assert seen == [".run.usdc.tmp.usdc"]
+    assert seen == [".000000.usdc.tmp.usdc", ".manifest.usda.tmp.usda", ".run.usdc.tmp.usdc"]  # clip first, root last

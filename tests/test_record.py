@@ -112,7 +112,7 @@ def test_interrupt_saves_every_frame_written(tmp_path):
     d = read_usd(path)  # 14 frames although the periodic save (every 10) had only 10 on disk
     assert d["frames"] == 14
     np.testing.assert_allclose(d["positions"][-1], sim.get("positions"), atol=1e-7)
-    assert os.listdir(tmp_path) == ["run.usda"]
+    assert sorted(os.listdir(tmp_path)) == ["run.usda", "run.usda.clips"] and not any(".tmp" in p.name for p in tmp_path.rglob("*"))
     assert "14 frames" in str(info.value)
 
 

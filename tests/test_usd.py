@@ -126,13 +126,16 @@ def test_crash_leaves_valid_file(tmp_path):
         assert stage.GetEndTimeCode() == saved - 1
         # Release it: while a layer is alive, Stage.Open returns the cached copy, not the new file.
         del stage, pi
-        assert list(tmp_path.iterdir()) == [path]  # no temp file between saves
+        # one clip per save, each frame in one clip only; no temporary between saves
+        clips = sorted(p.name for p in (tmp_path / "run.usdc.clips").iterdir())
+        assert clips == [f"{k:06d}.usdc" for k in range({1: 1, 2: 2, 4: 3}[saved])] + ["manifest.usda"]
+        assert sorted(os.listdir(tmp_path)) == ["run.usdc", "run.usdc.clips"] and not any(".tmp" in p.name for p in tmp_path.rglob("*"))
     held = Usd.Stage.Open(str(path))  # a viewer keeping the file open sees a stale cached layer...
     w.close()
-    assert held.GetEndTimeCode() == 3
     assert read_usd(path)["frames"] == 5  # ...read_usd reads the disk anyway
     w.close()  # idempotent
-    assert list(tmp_path.iterdir()) == [path]
+    assert not any(".tmp" in p.name for p in tmp_path.rglob("*"))
+    del held
     with pytest.raises(RuntimeError):
         w.write_frame(*(a[0] for a in frames))
 
@@ -170,7 +173,7 @@ def test_failed_save_keeps_previous_file(tmp_path, monkeypatch):
     with pytest.raises(OSError, match="disk full"):
         w.write_frame(*(a[1] for a in frames))
     assert read_usd(path)["frames"] == 1
-    assert list(tmp_path.iterdir()) == [path]  # the half-done temp file is removed
+    assert not any(".tmp" in p.name for p in tmp_path.rglob("*"))  # the half-done temp file is removed
 
 
 def test_exception_in_context_keeps_frames(tmp_path):
@@ -294,7 +297,7 @@ def test_failed_export_is_an_oserror_and_leaves_no_temporary(tmp_path, monkeypat
     x, q, v, om = (a[0] for a in _random_frames(np.random.default_rng(7), f=1))
     with pytest.raises(OSError, match="could not write .*No space left on device"):
         w.write_frame(x, q, v, om)
-    assert os.listdir(tmp_path) == []
+    assert not (tmp_path / "run.usdc").exists() and not any(".tmp" in p.name for p in tmp_path.rglob("*"))
 
 
 def test_interrupted_frame_is_not_half_written(tmp_path, monkeypatch):

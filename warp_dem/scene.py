@@ -55,6 +55,7 @@ class Scene:
     inlets: list = field(default_factory=list)  # warp_dem.inlets.Inlet, from add_inlet
     outlets: list = field(default_factory=list)  # (lower (3,), upper (3,)) [m] boxes, from add_outlet
     domain: tuple | None = None  # (lower (3,), upper (3,)) [m], from set_domain
+    settings: object = None  # scenefile.RunSettings: what a scene file says beyond the scene (options, run, output)
 
     def __post_init__(self):
         self.check()
@@ -107,6 +108,21 @@ class Scene:
             lo, hi = (ck.vec3(f"Scene: outlets[{k}]", b) for b in box)
             if not (hi > lo).all():
                 raise ValueError(f"Scene: outlet or domain box {lo.tolist()} - {hi.tolist()}: upper must exceed lower")
+
+    @staticmethod
+    def from_toml(path) -> "Scene":
+        """The scene a TOML scene file describes (``warp_dem.scenefile`` has the layout), its solver
+        options, duration, events and outputs in ``scene.settings``."""
+        from .scenefile import from_toml
+
+        return from_toml(path)
+
+    def to_toml(self, path) -> list:
+        """Write this scene (and its ``settings``) as a TOML scene file, spheres and meshes in exact
+        ``.npz`` sidecars beside it; returns the files written."""
+        from .scenefile import to_toml
+
+        return to_toml(self, path)
 
     @property
     def num_spheres(self) -> int:

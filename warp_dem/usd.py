@@ -1,11 +1,15 @@
-"""USD output: a DEM run as an animated ``UsdGeom.PointInstancer``.
+"""USD output: a DEM run as an animated ``UsdGeom.PointInstancer``, streamed as value clips.
 
-Units are SI (metres, seconds); time code = frame index. The stage lives in
-memory and is exported to a temporary file that is atomically renamed onto the
-target, so the file on disk is always a complete stage holding every frame
-saved so far, whenever the process dies. A run killed in the middle of a save
-(SIGKILL: no cleanup runs) can leave a temporary; the next writer for the same
-target removes it. numpy in; no Warp dependency.
+Units are SI (metres, seconds); time code = frame index. The animation is written as USD value
+clips: every save writes the frames since the last one, once, to a new clip layer
+``<name>.clips/NNNNNN.usdc`` beside the target, then rewrites the small root layer (the prototypes,
+the walls' geometry and the list of clips, ``Usd.ClipsAPI``) that names it. So memory holds at most one
+block of frames (``save_every``, fewer for large frames: ``BLOCK_BYTES``), and the write cost of a frame
+is proportional to the particles, not to frames x particles. Every file is written to a temporary
+beside it and atomically renamed, and a clip is on disk before the root names it: whenever the process
+dies, the root is a complete stage playing every frame saved so far. A run killed in the middle of a
+save (SIGKILL: no cleanup runs) can leave a temporary; the next writer for the same target removes it
+and the previous run's clips. numpy in; no Warp dependency.
 """
 
 import argparse
@@ -22,6 +26,9 @@ from . import checks
 
 SUFFIXES = (".usdc", ".usda")
 PROTOTYPE_NAME = "Sphere"
+#: at most this many bytes of frames are held in memory before they are written as a clip
+BLOCK_BYTES = 64 * 2**20
+_CLIP = re.compile(r"(\d{6}\.usdc|manifest\.usda|\..*\.tmp.*)$")  # the files a writer leaves in its clip folder
 MARKER_CENTER, MARKER_RADIUS = (0.85, 0.0, 0.0), 0.3
 _REACH = MARKER_CENTER[0] + MARKER_RADIUS  # prototype bounding radius (marker pokes out)
 
@@ -88,6 +95,33 @@ def _pxr_reason(e) -> str:
     text = str(e)
     reasons = re.findall(r" : '(.*)'\s*$", text, flags=re.MULTILINE)
     return "; ".join(reasons) if reasons else " ".join(text.split())
+
+
+def _fsync_dir(directory: Path) -> None:
+    if hasattr(os, "O_DIRECTORY"):  # make a rename durable
+        fd = os.open(directory, os.O_RDONLY | os.O_DIRECTORY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _export(layer, path: Path) -> None:
+    """Write ``layer`` to ``path`` atomically: a temporary beside it, flushed, renamed onto it."""
+    tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
+    try:
+        try:
+            ok = layer.Export(str(tmp))  # the suffix picks the format
+        except Tf.ErrorException as e:
+            raise OSError(f"could not write {str(tmp)!r}: {_pxr_reason(e)}") from None
+        if not ok:
+            raise OSError(f"could not write {str(tmp)!r}")
+        with open(tmp, "rb") as f:
+            os.fsync(f.fileno())  # data on disk before the rename, or a power cut can leave it empty
+        os.replace(tmp, path)  # atomic on POSIX
+    finally:
+        tmp.unlink(missing_ok=True)
+    _fsync_dir(path.parent)
 
 
 def _define_sphere_prototype(stage, path):
@@ -184,12 +218,15 @@ class UsdWriter:
     instances of each frame's arrays, so a new particle appears at the frame it entered).
     planes: (point (3,) m, normal (3,)) walls, drawn as square quads of side
     1.2 x the largest extent of ``bounds`` ((min xyz), (max xyz)) m, or 1 m.
-    fps: playback frames per second. save_every: frames between saves to disk.
+    fps: playback frames per second. save_every: frames between saves to disk (each save writes one
+    clip; fewer frames when save_every of them would exceed BLOCK_BYTES).
     up_axis: "Z" or "Y", stage metadata only (coordinates are written as given).
+    metadata: a dict of run facts (version, dt, precision, scene file, command) for the root layer's
+    customLayerData.
     """
 
     def __init__(self, path, radii, planes=(), fps=60.0, save_every=10, bounds=None, up_axis="Z", materials=None,
-                 meshes=()):
+                 meshes=(), metadata=None):
         self._path = writable_file("path", path, SUFFIXES)
         self._varying = radii is None
         radii = np.ones(1) if self._varying else _check_radii(radii)
@@ -202,6 +239,9 @@ class UsdWriter:
         # One fixed name per target, so that a run killed mid-save (SIGKILL: no finally runs) leaves a
         # temporary that the next writer for the same target recognises and removes.
         self._tmp = self._path.with_name(f".{self._path.name}.tmp{self._path.suffix}")
+        self._clips = self._path.with_name(self._path.name + ".clips")  # the clip layers and their manifest
+        self._clip_starts, self._clip_attrs = [], set()  # first frame of each clip; attribute paths in clips
+        self._block, self._block_bytes = [], 0  # frames not on disk yet: (time code, [(attribute, value)])
         self._remove_leftovers()
 
         # In memory: the target file is only ever replaced whole (see _save).
@@ -212,6 +252,8 @@ class UsdWriter:
         stage.SetStartTimeCode(0.0)
         stage.SetEndTimeCode(0.0)  # raised to the last frame at each save
         stage.SetDefaultPrim(UsdGeom.Xform.Define(stage, "/World").GetPrim())
+        if metadata:
+            stage.GetRootLayer().customLayerData = {str(k): str(v) for k, v in metadata.items()}
 
         pi = UsdGeom.PointInstancer.Define(stage, "/World/Particles")
         protos = UsdGeom.Scope.Define(stage, "/World/Particles/Prototypes")
@@ -239,14 +281,18 @@ class UsdWriter:
         values = (Vt.Int64Array.FromNumpy(np.asarray(ids, dtype=np.int64)), Vt.IntArray.FromNumpy(np.zeros(n, np.int32)),
                   Vt.Vec3fArray.FromNumpy(np.repeat(radii[:, None], 3, 1).astype(np.float32)),
                   Vt.FloatArray.FromNumpy(radii.astype(np.float32)), Vt.IntArray.FromNumpy(mat.astype(np.int32)))
-        for attr, value in zip(self._who, values):
-            attr.Set(value, t)
+        if isinstance(t, Usd.TimeCode):  # the default (static) values of a fixed set of particles
+            for attr, value in zip(self._who, values):
+                attr.Set(value, t)
+        return list(zip(self._who, values))
 
     def _remove_leftovers(self):
         """Delete the temporaries of an earlier writer for this target that was killed while saving: ours,
         and the one USD's Export writes first (TfSafeOutputFile: our name's stem + '.' + 6 characters)."""
         stale = [self._tmp] + [Path(p) for p in glob.glob(os.path.join(
             glob.escape(str(self._tmp.parent)), glob.escape(self._tmp.stem) + ".??????"))]
+        if self._clips.is_dir():  # a previous run's clips: this run replaces them
+            stale += [p for p in self._clips.iterdir() if _CLIP.match(p.name)]
         for p in stale:
             if p.is_file():
                 p.unlink(missing_ok=True)
@@ -265,8 +311,10 @@ class UsdWriter:
             mesh.CreateDisplayColorAttr([(0.55, 0.55, 0.6)])
             self._walls.append(mesh)
 
-    def _write_wall_poses(self, t, poses, enabled):
-        """Each wall's pose (rotation (x, y, z, w), translation [m]) and visibility at time code t."""
+    def _wall_poses(self, poses, enabled) -> list:
+        """Each wall's pose (rotation (x, y, z, w), translation [m]) and visibility, as (attribute, value)
+        pairs; the root declares the attributes (their values go to the clips)."""
+        out = []
         for k, prim in enumerate(self._walls):
             q, tr = poses[k]
             xf = UsdGeom.Xformable(prim)
@@ -274,10 +322,11 @@ class UsdWriter:
             if not ops:
                 ops = [xf.AddTranslateOp(UsdGeom.XformOp.PrecisionDouble),
                        xf.AddOrientOp(UsdGeom.XformOp.PrecisionDouble)]
-            ops[0].Set(Gf.Vec3d(*map(float, tr)), t)
-            ops[1].Set(Gf.Quatd(float(q[3]), Gf.Vec3d(float(q[0]), float(q[1]), float(q[2]))), t)
             on = True if enabled is None else bool(enabled[k])
-            prim.CreateVisibilityAttr().Set(UsdGeom.Tokens.inherited if on else UsdGeom.Tokens.invisible, t)
+            out += [(ops[0].GetAttr(), Gf.Vec3d(*map(float, tr))),
+                    (ops[1].GetAttr(), Gf.Quatd(float(q[3]), Gf.Vec3d(float(q[0]), float(q[1]), float(q[2])))),
+                    (prim.CreateVisibilityAttr(), UsdGeom.Tokens.inherited if on else UsdGeom.Tokens.invisible)]
+        return out
 
     def _define_walls(self, planes, bounds):
         self._walls = []  # planes, then meshes: the prims that wall_poses move
@@ -341,51 +390,72 @@ class UsdWriter:
         q = _check_array("orientations", orientations, (n, 4))
         v = _check_array("velocities", velocities, (n, 3))
         w = _check_array("angular_velocities", angular_velocities, (n, 3))
-        t = Usd.TimeCode(self._frames)
+        t = float(self._frames)
         lo, hi = ((x - self._reach[:, None]).min(axis=0), (x + self._reach[:, None]).max(axis=0)) if n else (
             np.zeros(3), np.zeros(3))
-        pos, ori, vel, ang, ext = self._attrs
-        try:
-            if self._varying:
-                self._set_who(t, ids, radii, materials)
-            if wall_poses is not None:
-                self._write_wall_poses(t, wall_poses, walls_enabled)
-            pos.Set(Vt.Vec3fArray.FromNumpy(x.astype(np.float32)), t)
-            ori.Set(Vt.QuathArray.FromNumpy(q.astype(np.float16)), t)  # same xyzw layout
-            vel.Set(Vt.Vec3fArray.FromNumpy(v.astype(np.float32)), t)
-            ang.Set(Vt.Vec3fArray.FromNumpy(np.degrees(w).astype(np.float32)), t)
-            ext.Set(Vt.Vec3fArray.FromNumpy(np.array([lo, hi], np.float32)), t)
-        except BaseException:  # Ctrl-C between two Sets: no half-authored frame reaches the file
-            for attr in self._attrs + (self._who if self._varying else ()):
-                attr.ClearAtTime(t)
-            raise
+        # The frame's values, converted (the one copy a frame costs), held until the next save writes
+        # them as a clip; a Ctrl-C before the append leaves no half frame.
+        values = list(zip(self._attrs, (Vt.Vec3fArray.FromNumpy(x.astype(np.float32)),
+                                        Vt.QuathArray.FromNumpy(q.astype(np.float16)),  # same xyzw layout
+                                        Vt.Vec3fArray.FromNumpy(v.astype(np.float32)),
+                                        Vt.Vec3fArray.FromNumpy(np.degrees(w).astype(np.float32)),
+                                        Vt.Vec3fArray.FromNumpy(np.array([lo, hi], np.float32)))))
+        if self._varying:
+            values += self._set_who(t, ids, radii, materials)
+        if wall_poses is not None:
+            values += self._wall_poses(wall_poses, walls_enabled)
+        self._block.append((t, values))
+        self._block_bytes += n * (44 + (32 if self._varying else 0))
         self._frames += 1
-        if self._frames == 1 or self._frames % self._save_every == 0:
+        full = self._block_bytes * (len(self._block) + 1) / len(self._block) > BLOCK_BYTES
+        if self._frames == 1 or self._frames % self._save_every == 0 or full:
             self._save()  # the first frame too, so the file exists early
         return self._frames - 1
 
+    def _write_clip(self):
+        """The frames held in memory as the next clip layer (and the manifest, when it gains attributes)."""
+        k = len(self._clip_starts)
+        layer = Sdf.Layer.CreateAnonymous(".usdc")
+        clip = Usd.Stage.Open(layer)
+        attrs = {}
+        for t, values in self._block:
+            for attr, value in values:
+                a = attrs.get(attr.GetPath())
+                if a is None:
+                    prim = clip.OverridePrim(attr.GetPrim().GetPath())
+                    a = attrs[attr.GetPath()] = prim.CreateAttribute(attr.GetName(), attr.GetTypeName())
+                a.Set(value, t)
+        self._clips.mkdir(exist_ok=True)
+        _export(layer, self._clips / f"{k:06d}.usdc")
+        if not set(attrs) <= self._clip_attrs:  # the manifest declares every attribute the clips hold
+            self._clip_attrs |= set(attrs)
+            manifest = Usd.ClipsAPI.GenerateClipManifestFromLayers([layer], Sdf.Path("/World"))
+            if k:  # keep those of the earlier clips
+                old = Sdf.Layer.FindOrOpen(str(self._clips / "manifest.usda"))
+                manifest = Usd.ClipsAPI.GenerateClipManifestFromLayers([old, manifest], Sdf.Path("/World"))
+            _export(manifest, self._clips / "manifest.usda")
+        self._clip_starts.append(self._block[0][0])
+        self._block, self._block_bytes = [], 0
+
+    def _author_clips(self):
+        """The root's list of clips: clip k active from its first frame; clip time = stage time."""
+        name = self._clips.name
+        clips = Usd.ClipsAPI(self._stage.GetPrimAtPath("/World"))
+        clips.SetClipAssetPaths([Sdf.AssetPath(f"./{name}/{k:06d}.usdc") for k in range(len(self._clip_starts))])
+        clips.SetClipPrimPath("/World")
+        clips.SetClipManifestAssetPath(Sdf.AssetPath(f"./{name}/manifest.usda"))
+        clips.SetClipActive([(s, float(k)) for k, s in enumerate(self._clip_starts)])
+        last = float(max(self._frames - 1, 0))
+        clips.SetClipTimes([(s, s) for s in self._clip_starts] + ([(last, last)] if last > self._clip_starts[-1] else []))
+
     def _save(self):
-        """Export to a temp file in the same directory, flush it, then rename it onto the target."""
+        """Write the frames held as a clip, then the root that lists it: each to a temp file in the same
+        directory, flushed, then renamed onto its target."""
+        if self._block:
+            self._write_clip()
+            self._author_clips()
         self._stage.SetEndTimeCode(float(max(self._frames - 1, 0)))
-        try:
-            try:
-                ok = self._stage.GetRootLayer().Export(str(self._tmp))  # suffix picks the format
-            except Tf.ErrorException as e:
-                raise OSError(f"could not write {str(self._tmp)!r}: {_pxr_reason(e)}") from None
-            if not ok:
-                raise OSError(f"could not write {str(self._tmp)!r}")
-            with open(self._tmp, "rb") as f:
-                os.fsync(f.fileno())  # data on disk before the rename, or a power cut can leave it empty
-            os.replace(self._tmp, self._path)  # atomic on POSIX
-        finally:
-            if self._tmp.exists():
-                self._tmp.unlink()
-        if hasattr(os, "O_DIRECTORY"):  # make the rename itself durable
-            fd = os.open(self._path.parent, os.O_RDONLY | os.O_DIRECTORY)
-            try:
-                os.fsync(fd)
-            finally:
-                os.close(fd)
+        _export(self._stage.GetRootLayer(), self._path)
         self._saved_frames = self._frames
 
     def close(self):
@@ -415,9 +485,13 @@ def _open_stage(path):
     if p.stat().st_size == 0:  # what a run killed before its first save would leave, were saves not atomic
         raise ValueError(f"path={name!r} is empty (0 bytes), not a USD file")
     try:
-        # Stage.Open would return a layer still open elsewhere (stale while a run is saving); read the disk.
-        layer = Sdf.Layer.OpenAsAnonymous(name)
-        stage = Usd.Stage.Open(layer) if layer is not None else None
+        # By its path, so the clips' relative asset paths resolve; a layer still open elsewhere (stale while
+        # a run is saving) is reloaded from the disk first.
+        layer = Sdf.Layer.Find(name)
+        if layer is not None:
+            layer.Reload(force=True)
+        layer = Sdf.Layer.FindOrOpen(name)
+        stage = Usd.Stage.Open(layer, Usd.Stage.LoadAll) if layer is not None else None
     except Tf.ErrorException as e:
         raise ValueError(f"path={name!r} is not a readable USD file: {_pxr_reason(e)}") from None
     if stage is None:
