@@ -110,6 +110,12 @@ def run_bench(particles: int, steps: int = POUR_STEPS, precision: str = "float32
         "specialized": sim_options.get("specialize", True),
     }
     out.update(bed_statistics(sim))
+    # Settled: the spheres' rms speed below 1 % of sqrt(g d), the speed of a fall through one diameter
+    # (the full pour ends near 1e-4 m/s, 0.07 %; 100 steps in, the lattice is still falling at 0.14 m/s).
+    v = sim.get("velocities")
+    out["rms_speed"] = float(np.sqrt((v.astype(np.float64) ** 2).sum(1).mean())) if n else 0.0
+    out["settle_speed"] = 0.01 * float(np.sqrt(9.81 * 2.0 * sim.get("radii").max())) if n else 0.0
+    out["settled"] = out["rms_speed"] < out["settle_speed"]
     interior = bed_interior(sim)
     out["interior"] = dict(bed_statistics(sim, z_range=interior), z_range=list(interior))
     if profile_steps:
@@ -134,6 +140,9 @@ def format_bench(r: dict) -> str:
         f"  bed at z 4-8 mm         packing fraction {r['packing_fraction']:.4f}, coordination "
         f"{r['coordination']:.3f} ({r['region_particles']} spheres)",
     ]
+    if not r.get("settled", True):
+        lines.append(f"  NOT SETTLED             rms speed {r['rms_speed']:.3g} m/s > {r['settle_speed']:.3g} m/s (1 % of "
+                     "sqrt(g d)): the bed statistics are of spheres still moving; the full pour (--steps 15000) settles")
     if "interior" in r:
         b = r["interior"]
         lines.append(f"  bed interior z {1e3 * b['z_range'][0]:.0f}-{1e3 * b['z_range'][1]:.0f} mm  packing fraction "

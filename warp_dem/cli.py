@@ -17,6 +17,18 @@ import time
 from . import __version__, checks
 
 
+def _since_start(fallback: float) -> float:
+    """Seconds since this process started (Linux: /proc), so "in all" includes Python's and Warp's
+    imports; elsewhere since ``fallback`` (a perf_counter reading)."""
+    try:
+        with open("/proc/self/stat") as f:
+            start = int(f.read().rsplit(")", 1)[1].split()[19]) / os.sysconf("SC_CLK_TCK")
+        with open("/proc/uptime") as f:
+            return float(f.read().split()[0]) - start
+    except (OSError, ValueError, IndexError):
+        return time.perf_counter() - fallback
+
+
 def _demo(args) -> int:
     from .record import record, summary_line
     from .scenes import drop_scene
@@ -29,7 +41,8 @@ def _demo(args) -> int:
     scene = drop_scene(nx=args.nx, layers=args.layers)
     sim = Simulation(scene, precision=args.precision)
     s = record(sim, args.out, args.duration, args.fps, progress=not args.quiet)
-    print("demo: " + summary_line(s) + f"; {time.perf_counter() - started:.2f} s in all (set-up and writing included)")
+    print("demo: " + summary_line(s) + f"; {_since_start(started):.2f} s in all (start-up, compiling and writing "
+          "included)")
     return 0
 
 
@@ -41,6 +54,45 @@ def _demo_saved(args, exc, started) -> str:
         return "nothing saved"
     return (f"saved {s['frames']} frames (simulated t = 0 to {s['simulated_seconds']:.4g} s, "
             f"{s['fps']:.6g} fps) to {s['path']}")
+
+
+def _scene_run(args) -> int:
+    from .runner import execute, plan, summary_line
+
+    started = time.perf_counter()
+    command = " ".join(["warp-dem"] + [a if " " not in a else repr(a) for a in (args.argv or [])])
+    try:
+        p = plan(args.scene, out=args.out, vtk=args.vtk, fps=args.fps, duration=args.duration,
+                 checkpoint_every=args.checkpoint_every, resume=args.resume, preview=args.preview, device=args.device,
+                 command=command)
+    except (ValueError, TypeError, OSError) as e:  # the scene file or an output path: before any kernel compiles
+        print(f"warp-dem run: error: {e}", file=sys.stderr)
+        return 2
+    s = execute(p, progress=not args.quiet)
+    s["seconds"] = _since_start(started)
+    print("run: " + summary_line(s))
+    return 0
+
+
+def _run_saved(args, exc, started) -> str:
+    from .runner import RunInterrupted
+
+    return exc.summary["message"] if isinstance(exc, RunInterrupted) else "stopped at once (a second signal): the " \
+        "outputs hold the frames saved before it, no final checkpoint"
+
+
+def _preview(args) -> int:
+    from .preview import preview_usd
+
+    camera = {k: v for k, v in (("eye", args.eye), ("target", args.target), ("up", args.up), ("fov", args.fov))
+              if v is not None}
+    try:
+        r = preview_usd(args.file, args.frame, args.out, width=args.width, height=args.height, camera=camera or None)
+    except (ValueError, TypeError, OSError) as e:
+        print(f"warp-dem preview: error: {e}", file=sys.stderr)
+        return 2
+    print(f"preview: frame {r['frame']} ({r['spheres']} spheres) rendered in {r['seconds']:.2f} s -> {r['path']}")
+    return 0
 
 
 def _bench(args) -> int:
@@ -172,6 +224,30 @@ def _output_dir(text):
     return str(_checked(writable_dir, "directory", text))
 
 
+def _scene_file(text):
+    if not os.path.isfile(text):
+        raise argparse.ArgumentTypeError(f"scene={text!r}: no such file")
+    return text
+
+
+def _png_file(text):
+    from .usd import writable_file
+
+    return str(_checked(writable_file, "out", text, (".png",)))
+
+
+def _vec3(name):
+    def parse(text):
+        try:
+            v = [float(x) for x in text.split(",")]
+        except ValueError:
+            v = []
+        if len(v) != 3:
+            raise argparse.ArgumentTypeError(f"{name}={text!r} must be three numbers separated by commas, e.g. 0.1,0,0.05")
+        return v
+    return parse
+
+
 def _device(text):
     _checked(checks.device, "device", text)
     return text
@@ -196,6 +272,38 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--precision", choices=["float32", "float64"], default="float32", help="[float32]")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
     d.set_defaults(func=_demo, saved=_demo_saved)
+    r = sub.add_parser("run", help="run a scene file (TOML) and write its USD, VTK, preview and checkpoints",
+                       description="Run the scene a TOML file describes (examples/scenes/ has some; warp_dem/scenefile.py "
+                                   "documents the layout), writing the outputs it or the options name. Ctrl-C stops "
+                                   "cleanly: the outputs hold every frame so far and a final checkpoint is written; "
+                                   "--resume CHECKPOINT continues the run, appending to the same outputs.")
+    r.add_argument("scene", type=_scene_file, help="the scene file (.toml)")
+    r.add_argument("--out", type=_usd_file, default=None, help="USD animation, .usdc or .usda [the file's output.usd]")
+    r.add_argument("--vtk", type=_output_dir, default=None, help="ParaView output directory (open DIR/run.pvd)")
+    r.add_argument("--fps", type=_real("fps", lo=0.0, lo_open=True), default=None,
+                   help="frames per simulated second [the file's run.fps, else 60]")
+    r.add_argument("--duration", type=_real("duration", lo=0.0, lo_open=True), default=None,
+                   help="simulated seconds from t = 0 [the file's run.duration]")
+    r.add_argument("--checkpoint-every", type=_real("checkpoint-every", lo=0.0, lo_open=True), default=None,
+                   metavar="T", help="write a checkpoint every T simulated seconds (at a frame) [the file's run.checkpoint_every]")
+    r.add_argument("--resume", metavar="CHECKPOINT", default=None, help="continue the run from this checkpoint")
+    r.add_argument("--preview", type=_png_file, default=None, help="render the last frame to this PNG")
+    r.add_argument("--device", type=_device, default=None, help="Warp device [the file's simulation.device, else cpu]")
+    r.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    r.set_defaults(func=_scene_run, saved=_run_saved)
+    pv = sub.add_parser("preview", help="render a frame of a USD file written by warp-dem to a PNG",
+                        description="Ray-cast the spheres (with their spin marker) and walls of one frame with Warp "
+                                    "on the CPU, from a default camera looking at the scene's box, or one you give.")
+    pv.add_argument("file", help="a .usdc/.usda file written by warp-dem")
+    pv.add_argument("--frame", type=int, default=-1, help="frame index, negative from the end [-1: the last]")
+    pv.add_argument("--out", type=_png_file, default="frame.png", help="PNG to write [frame.png]")
+    pv.add_argument("--width", type=_integer("width", lo=16, hi=8192), default=800, help="[800]")
+    pv.add_argument("--height", type=_integer("height", lo=16, hi=8192), default=600, help="[600]")
+    pv.add_argument("--eye", type=_vec3("eye"), default=None, help="camera position x,y,z [m]")
+    pv.add_argument("--target", type=_vec3("target"), default=None, help="point looked at x,y,z [m]")
+    pv.add_argument("--up", type=_vec3("up"), default=None, help="up direction [0,0,1]")
+    pv.add_argument("--fov", type=_real("fov", lo=1.0, lo_open=False), default=None, help="vertical field of view [deg]")
+    pv.set_defaults(func=_preview, saved=_nothing_saved)
     b = sub.add_parser("bench", help="time the pour benchmark (spheres settling into a box)",
                        description="Run the pour benchmark (radius 1 mm spheres from a jittered lattice settling "
                                    "into an open box, dt 2.4e-5 s) after a warm-up, and print particle-steps per "
@@ -296,12 +404,16 @@ def _run(argv, signals) -> int:
     try:
         try:
             args = build_parser().parse_args(argv)
+            args.argv = list(sys.argv[1:] if argv is None else argv)
         except SystemExit as e:  # --help, --version, or a bad option (argparse has said why)
             return _exit_status(e)
         prog = f"warp-dem {args.command}"
         return args.func(args)
     except KeyboardInterrupt as e:  # Ctrl-C or SIGTERM: one line saying what is on disk
         saved = args.saved(args, e, started) if args is not None else "nothing saved"
+        held = getattr(e, "summary", {}).get("signal")  # `run` holds the signal itself until a call ends
+        if held is not None and held != signal.SIGINT:
+            signals.received.append(held)
         print(f"{prog}: {signals.what()}; {saved}", file=sys.stderr)
         return signals.status()
     except SimulationError as e:  # the run blew up: the message names particle, step and cause

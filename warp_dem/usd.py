@@ -223,10 +223,13 @@ class UsdWriter:
     up_axis: "Z" or "Y", stage metadata only (coordinates are written as given).
     metadata: a dict of run facts (version, dt, precision, scene file, command) for the root layer's
     customLayerData.
+    continue_after: a frame index k: continue the animation already in ``path`` (a resumed run): its
+    clips holding frames 0..k are kept, and the next frame written is k + 1. The file's clips must end
+    at frame k, as they do at a checkpoint the runner took (it saves the USD there).
     """
 
     def __init__(self, path, radii, planes=(), fps=60.0, save_every=10, bounds=None, up_axis="Z", materials=None,
-                 meshes=(), metadata=None):
+                 meshes=(), metadata=None, continue_after=None):
         self._path = writable_file("path", path, SUFFIXES)
         self._varying = radii is None
         radii = np.ones(1) if self._varying else _check_radii(radii)
@@ -242,7 +245,8 @@ class UsdWriter:
         self._clips = self._path.with_name(self._path.name + ".clips")  # the clip layers and their manifest
         self._clip_starts, self._clip_attrs = [], set()  # first frame of each clip; attribute paths in clips
         self._block, self._block_bytes = [], 0  # frames not on disk yet: (time code, [(attribute, value)])
-        self._remove_leftovers()
+        kept = [] if continue_after is None else self._clips_until(checks.integer("continue_after", continue_after, 0))
+        self._remove_leftovers(keep={f"{k:06d}.usdc" for k in range(len(kept))} | ({"manifest.usda"} if kept else set()))
 
         # In memory: the target file is only ever replaced whole (see _save).
         self._stage = stage = Usd.Stage.CreateInMemory()
@@ -272,6 +276,13 @@ class UsdWriter:
                        pi.CreateExtentAttr())
         self._define_walls(planes, bounds)
         self._define_meshes(meshes)
+        if kept:  # a resumed run: the clips so far, as the file listed them
+            manifest = Sdf.Layer.FindOrOpen(str(self._clips / "manifest.usda"))
+            manifest.Reload(force=True)
+            manifest.Traverse("/", lambda p: self._clip_attrs.add(p) if p.IsPropertyPath() else None)
+            self._clip_starts = kept
+            self._frames = self._saved_frames = continue_after + 1
+            self._author_clips()
 
     def _set_who(self, t, ids, radii, materials):
         n = len(radii)
@@ -286,13 +297,29 @@ class UsdWriter:
                 attr.Set(value, t)
         return list(zip(self._who, values))
 
-    def _remove_leftovers(self):
+    def _clips_until(self, last: int) -> list:
+        """The first frames of the clips in the file ``path`` that hold its frames 0..``last``."""
+        layer = Sdf.Layer.FindOrOpen(str(self._path)) if self._path.is_file() else None
+        if layer is not None:
+            layer.Reload(force=True)
+        world = layer.GetPrimAtPath("/World") if layer is not None else None
+        info = dict(world.GetInfo("clips").get("default", {})) if world is not None and world.HasInfo("clips") else {}
+        starts = sorted(float(a[0]) for a in info.get("active", []))
+        ends = [b - 1 for b in starts[1:]] + [float(layer.endTimeCode) if layer is not None else -1.0]
+        kept = [a for a, b in zip(starts, ends) if b <= last]
+        if not kept or ends[len(kept) - 1] != last:
+            have = f"frames 0 to {ends[len(kept) - 1]:g} in whole clips" if kept else "no frames"
+            raise ValueError(f"continue_after={last}: {os.fspath(self._path)!r} holds {have}, not frames 0 to {last}; "
+                             "write the resumed run to a new file")
+        return kept
+
+    def _remove_leftovers(self, keep=frozenset()):
         """Delete the temporaries of an earlier writer for this target that was killed while saving: ours,
         and the one USD's Export writes first (TfSafeOutputFile: our name's stem + '.' + 6 characters)."""
         stale = [self._tmp] + [Path(p) for p in glob.glob(os.path.join(
             glob.escape(str(self._tmp.parent)), glob.escape(self._tmp.stem) + ".??????"))]
         if self._clips.is_dir():  # a previous run's clips: this run replaces them
-            stale += [p for p in self._clips.iterdir() if _CLIP.match(p.name)]
+            stale += [p for p in self._clips.iterdir() if _CLIP.match(p.name) and p.name not in keep]
         for p in stale:
             if p.is_file():
                 p.unlink(missing_ok=True)
@@ -457,6 +484,11 @@ class UsdWriter:
         self._stage.SetEndTimeCode(float(max(self._frames - 1, 0)))
         _export(self._stage.GetRootLayer(), self._path)
         self._saved_frames = self._frames
+
+    def flush(self):
+        """Save the frames not on disk yet now (the next clip starts after them)."""
+        if self._saved_frames != self._frames:
+            self._save()
 
     def close(self):
         """Save whatever is not on disk yet; idempotent."""
