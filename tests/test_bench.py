@@ -46,6 +46,22 @@ def test_bench_says_when_it_rounded_the_particle_count(capsys):
     assert main(["bench", "--particles", "1001", "--steps", "2"]) == 0
     out = capsys.readouterr().out
     assert "rounded up from the 1001 asked for" in out
+    assert "NOT SETTLED" in out  # 2 steps in, the lattice is still falling
     assert main(["bench", "--particles", "1000", "--steps", "2", "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
     assert r["requested_particles"] == r["particles"] == 1000
+
+
+def test_bench_flags_a_bed_that_has_not_settled(capsys):
+    """The bed statistics are the settled bed's only after the full pour: 200 steps in, the flag is up
+    and says so; after the full 15,000 steps the rms speed is far below 1 % of sqrt(g d)."""
+    assert main(["bench", "--particles", "1000", "--steps", "200", "--json"]) == 0
+    early = json.loads(capsys.readouterr().out)
+    assert early["settled"] is False and early["final_contacts_per_particle"] < 2.0  # at rest in the air at the start
+    assert main(["bench", "--particles", "1000", "--json"]) == 0
+    full = json.loads(capsys.readouterr().out)
+    assert full["steps"] == 15000 and full["settled"] is True and full["rms_speed"] < 0.2 * full["settle_speed"]
+    assert full["final_contacts_per_particle"] > 3.0
+    assert main(["bench", "--particles", "1000", "--steps", "2500", "--json"]) == 0
+    falling = json.loads(capsys.readouterr().out)  # mid-pour: contacts, but still moving
+    assert falling["settled"] is False and falling["rms_speed"] > falling["settle_speed"]

@@ -110,12 +110,15 @@ def run_bench(particles: int, steps: int = POUR_STEPS, precision: str = "float32
         "specialized": sim_options.get("specialize", True),
     }
     out.update(bed_statistics(sim))
-    # Settled: the spheres' rms speed below 1 % of sqrt(g d), the speed of a fall through one diameter
-    # (the full pour ends near 1e-4 m/s, 0.07 %; 100 steps in, the lattice is still falling at 0.14 m/s).
+    # Settled: at rest, the spheres' rms speed below 1 % of sqrt(g d), the speed of a fall through one
+    # diameter (the full pour ends near 1e-4 m/s, 0.07 %; 1000 steps in, the lattice falls at 0.14 m/s),
+    # and resting on each other, at least 2 contacts a sphere at the end (the lattice starts at rest in
+    # the air with none; the settled bed has about 5).
     v = sim.get("velocities")
     out["rms_speed"] = float(np.sqrt((v.astype(np.float64) ** 2).sum(1).mean())) if n else 0.0
     out["settle_speed"] = 0.01 * float(np.sqrt(9.81 * 2.0 * sim.get("radii").max())) if n else 0.0
-    out["settled"] = out["rms_speed"] < out["settle_speed"]
+    out["final_contacts_per_particle"] = 2.0 * contacts[-1] / n if contacts else 0.0
+    out["settled"] = out["rms_speed"] < out["settle_speed"] and out["final_contacts_per_particle"] >= 2.0
     interior = bed_interior(sim)
     out["interior"] = dict(bed_statistics(sim, z_range=interior), z_range=list(interior))
     if profile_steps:
@@ -141,8 +144,9 @@ def format_bench(r: dict) -> str:
         f"{r['coordination']:.3f} ({r['region_particles']} spheres)",
     ]
     if not r.get("settled", True):
-        lines.append(f"  NOT SETTLED             rms speed {r['rms_speed']:.3g} m/s > {r['settle_speed']:.3g} m/s (1 % of "
-                     "sqrt(g d)): the bed statistics are of spheres still moving; the full pour (--steps 15000) settles")
+        lines.append(f"  NOT SETTLED             rms speed {r['rms_speed']:.3g} m/s (settled: < {r['settle_speed']:.3g} m/s, "
+                     f"1 % of sqrt(g d)), {r['final_contacts_per_particle']:.2f} contacts a sphere (settled: >= 2): "
+                     "the bed statistics are not those of a settled bed; the full pour (--steps 15000) settles")
     if "interior" in r:
         b = r["interior"]
         lines.append(f"  bed interior z {1e3 * b['z_range'][0]:.0f}-{1e3 * b['z_range'][1]:.0f} mm  packing fraction "
