@@ -151,3 +151,15 @@ def test_a_scene_file_error_is_one_clear_line(tmp_path, capsys):
     assert main(["run", str(bad)]) == 2
     err = capsys.readouterr().err.strip()
     assert err == f"warp-dem run: error: {bad}: run: unknown key 'duraton'; allowed: duration, fps, checkpoint_every, events"
+
+
+def test_a_run_that_blows_up_stops_with_the_diagnostic_and_keeps_its_frames(tmp_path, capsys):
+    """dt 30x too large: the run stops with the SimulationError's one line (exit 1), and the USD holds the
+    frames written before, readable and valid."""
+    scene = _drop(tmp_path, [("count = 288", "count = 60"), ("[run]", "[simulation]\ndt = 5e-4\n\n[run]")])
+    out = tmp_path / "boom.usdc"
+    assert main(["run", str(scene), "--out", str(out), "--fps", "200", "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("warp-dem run: error: ") and "step" in err and "particle" in err and "dt" in err, err
+    d = read_usd(out)
+    assert d["frames"] >= 1 and _valid(out) == []

@@ -246,14 +246,17 @@ def render(positions, radii, orientations=None, meshes=(), planes=(), width=800,
     light /= np.linalg.norm(light)
 
     # inner normal per wall triangle: planes face where their normal points; mesh triangles are turned
-    # toward the box centre, since meshes have no consistent winding (see the kernel's culling)
+    # toward the spheres' centroid (the box centre without spheres), since meshes have no consistent
+    # winding (see the kernel's culling). The centroid, not the box centre: spheres that fell through a
+    # silo's orifice pull the box centre down to the floor plate, which would then face away.
+    inside = x.mean(0) if n else center
     polys = [(_plane_polygon(k, planes, lo, hi), m) for k, (_, m) in enumerate(planes)]
     polys = [(poly, m) for poly, m in polys if len(poly) >= 3]
     walls = [np.stack([poly[np.zeros(len(poly) - 2, int)], poly[1:-1], poly[2:]], 1) for poly, _ in polys]  # fans
     inner = [np.tile(m, (len(poly) - 2, 1)) for poly, m in polys]
     for t in tris:
         fn = np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0])
-        fn *= np.where(np.einsum("ij,ij->i", fn, center - t.mean(1)) < 0, -1.0, 1.0)[:, None]
+        fn *= np.where(np.einsum("ij,ij->i", fn, inside - t.mean(1)) < 0, -1.0, 1.0)[:, None]
         inner.append(fn / np.maximum(np.linalg.norm(fn, axis=1), 1e-300)[:, None])
         walls.append(t)
     walls = np.concatenate(walls) if walls else np.zeros((0, 3, 3))
