@@ -156,12 +156,15 @@ def _set_stage_units(stage, up_axis):
 
 def _check_array(name, a, shape):
     """Return ``a`` as a float array of ``shape``; reject wrong shapes and non-finite values."""
-    a = np.asarray(a, dtype=np.float64)
+    a = np.asarray(a)
+    if a.dtype.kind != "f":  # float32 from a simulation stays float32: no copy of a large frame
+        a = a.astype(np.float64)
     if a.shape != shape:
         raise ValueError(f"{name}: expected shape {shape}, got {a.shape}")
-    bad = ~np.isfinite(a.reshape(shape[0], -1 if shape[0] else 1)).all(axis=1)
-    if bad.any():
-        raise ValueError(f"{name}: non-finite value at instance {int(np.argmax(bad))}")
+    if not np.isfinite(np.add.reduce(a, axis=None)):  # one pass (an overflow only sends it to the exact test)
+        bad = ~np.isfinite(a.reshape(shape[0], -1 if shape[0] else 1)).all(axis=1)
+        if bad.any():
+            raise ValueError(f"{name}: non-finite value at instance {int(np.argmax(bad))}")
     return a
 
 
@@ -418,8 +421,8 @@ class UsdWriter:
         v = _check_array("velocities", velocities, (n, 3))
         w = _check_array("angular_velocities", angular_velocities, (n, 3))
         t = float(self._frames)
-        lo, hi = ((x - self._reach[:, None]).min(axis=0), (x + self._reach[:, None]).max(axis=0)) if n else (
-            np.zeros(3), np.zeros(3))
+        reach = float(self._reach.max()) if n else 0.0  # the box of the centres grown by the largest reach:
+        lo, hi = (x.min(axis=0) - reach, x.max(axis=0) + reach) if n else (np.zeros(3), np.zeros(3))  # bounds all
         # The frame's values, converted (the one copy a frame costs), held until the next save writes
         # them as a clip; a Ctrl-C before the append leaves no half frame.
         values = list(zip(self._attrs, (Vt.Vec3fArray.FromNumpy(x.astype(np.float32)),
