@@ -77,8 +77,10 @@ def _scene_run(args) -> int:
 def _run_saved(args, exc, started) -> str:
     from .runner import RunInterrupted
 
-    return exc.summary["message"] if isinstance(exc, RunInterrupted) else "stopped at once (a second signal): the " \
-        "outputs hold the frames saved before it, no final checkpoint"
+    if isinstance(exc, RunInterrupted):
+        return exc.summary["message"]
+    return ("stopped at once (a signal during set-up, or a second one): the outputs hold the frames saved before "
+            "it; no final checkpoint (a periodic one, if written, remains)")
 
 
 def _preview(args) -> int:
