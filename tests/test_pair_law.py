@@ -24,10 +24,11 @@ import numpy as np
 import pytest
 import warp as wp
 
+from warp_dem.options import default_device
 from warp_dem.physics.hertz_mindlin import make_pair_law
 from warp_dem.physics.walls import make_plane_law
 
-DEVICE = "cpu"
+DEVICE = default_device()  # $WARP_DEM_DEVICE, else cpu: the suite moves with one switch
 VARIANTS = [(True, "restitution"), (True, "viscous"), (False, "restitution"), (False, "viscous")]
 FRICTION_VARIANTS = [v for v in VARIANTS if v[0]]
 N_CASES = 2000

@@ -78,7 +78,7 @@ def profile(sim: Simulation, steps: int) -> dict:
     return sim.timed_steps(steps)
 
 
-def run_bench(particles: int, steps: int = POUR_STEPS, precision: str = "float32", device: str = "cpu",
+def run_bench(particles: int, steps: int = POUR_STEPS, precision: str = "float32", device: str | None = None,
               profile_steps: int = 0, scene: str = "pour", **sim_options) -> dict:
     lattice = pour_lattice(particles)
     name, scene = scene, benchmark_scene(scene, *lattice)
@@ -88,14 +88,22 @@ def run_bench(particles: int, steps: int = POUR_STEPS, precision: str = "float32
     n = sim.num_active
     chunks = [steps // 10 + (1 if k < steps % 10 else 0) for k in range(10)]
     seconds, contacts = 0.0, []
+    events = sim.device.is_cuda  # on a GPU, the device's own clock: events around each chunk
     for k in chunks:
         if k == 0:
             continue
         wp.synchronize_device(sim.device)
+        if events:
+            start, end = (wp.Event(sim.device, enable_timing=True) for _ in range(2))
+            wp.record_event(start)
         t0 = time.perf_counter()
         sim.step(k)
-        wp.synchronize_device(sim.device)
-        seconds += time.perf_counter() - t0
+        if events:
+            wp.record_event(end)
+            seconds += wp.get_event_elapsed_time(start, end) / 1e3  # ms; synchronises on end
+        else:
+            wp.synchronize_device(sim.device)
+            seconds += time.perf_counter() - t0
         contacts.append(count_contacts(sim))
     mean_contacts = float(np.mean(contacts)) if contacts else 0.0
     out = {
@@ -106,7 +114,8 @@ def run_bench(particles: int, steps: int = POUR_STEPS, precision: str = "float32
         "mean_contacts_per_particle": 2.0 * mean_contacts / n,
         "rebuilds": sim.rebuilds, "peak_memory_bytes": _peak_rss_bytes(),
         "simulation_bytes_per_particle": sim.memory_bytes() / n,
-        "device": str(sim.device), "precision": precision, "scene": name,
+        "device": str(sim.device), "device_name": sim.device.name,
+        "timer": "cuda events" if events else "perf_counter after synchronize", "precision": precision, "scene": name,
         "specialized": sim_options.get("specialize", True),
     }
     out.update(bed_statistics(sim))
@@ -132,7 +141,8 @@ def format_bench(r: dict) -> str:
         f"(lattice {'x'.join(map(str, r['lattice']))}"
         + (f", rounded up from the {r['requested_particles']} asked for to fill it"
            if r.get("requested_particles", r["particles"]) != r["particles"] else "")
-        + f"), {r['steps']} steps, {r['precision']} on {r['device']}",
+        + f"), {r['steps']} steps, {r['precision']} on {r['device']}"
+        + (f" ({r['device_name']})" if r.get("device_name") not in (None, "CPU") else ""),
         f"  wall seconds            {r['seconds']:.3f}",
         f"  particle-steps/s        {r['particle_steps_per_second']:.4g}",
         f"  contacts/s              {r['contacts_per_second']:.4g}",

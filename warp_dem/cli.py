@@ -120,7 +120,9 @@ def _validate(args) -> int:
                        + [f"{f} {p}" for f, p in (("--tangential", args.tangential), ("--report", args.report),
                                                  ("--json", args.json)) if p])
     progress = None if args.quiet else (lambda text: print(f"  {text}", file=sys.stderr, flush=True))
-    with tangential_default(args.tangential):  # every simulation of the suite, and the pair-law cases
+    from .options import default_device, device_default
+
+    with tangential_default(args.tangential), device_default(args.device or default_device()):
         result = suite.run_suite(quick=args.quick, with_float32=not args.no_float32, progress=progress,
                                  command=command)
     print(suite.format_table(result["rows"]))
@@ -134,6 +136,15 @@ def _validate(args) -> int:
         for line in write_report(result, args.report):
             print(f"validate: {line}")
     return 0 if result["summary"]["passed"] else 1
+
+
+def _device_check(args) -> int:
+    from .devicecheck import run
+
+    s = run(args.device, args.out, args.particles, args.steps, None if args.no_tests else args.tests,
+            log=lambda text: print(text, flush=True))
+    print(f"device-check: wrote {args.out}/summary.json ({s['seconds']:.0f} s)")
+    return 0 if s["tests"] is None or s["tests"]["status"] in (0, None) else 1
 
 
 def _tradeoff(args) -> int:
@@ -315,7 +326,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--steps", type=_integer("steps", lo=1), default=15_000,
                    help="timed steps [15000, the full pour]")
     b.add_argument("--precision", choices=["float32", "float64"], default="float32", help="[float32]")
-    b.add_argument("--device", type=_device, default="cpu", help="Warp device, e.g. cpu or cuda:0 [cpu]")
+    b.add_argument("--device", type=_device, default=None,
+                   help="Warp device, e.g. cpu or cuda:0 [$WARP_DEM_DEVICE, else cpu]")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.add_argument("--profile", type=_integer("profile", lo=0), nargs="?", const=200, default=0,
                    metavar="STEPS",
@@ -342,10 +354,25 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--report", metavar="DIR", type=_output_dir,
                    help="write DIR/README.md and PNG plots (plots need matplotlib: pip install warp-dem[plot])")
     v.add_argument("--no-float32", action="store_true", help="skip the float32 rerun")
+    v.add_argument("--device", type=_device, default=None, help="run every case on this Warp device "
+                                                               "[$WARP_DEM_DEVICE, else cpu]")
     v.add_argument("--tangential", choices=["incremental", "total"], default="incremental",
                    help="the tangential spring's form of every case that does not fix it [incremental]")
     v.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     v.set_defaults(func=_validate, saved=_files_saved("json", "report"))
+    dc = sub.add_parser("device-check", help="on a GPU machine: the test suite and the pour benchmark on the device",
+                        description="Run the test suite with WARP_DEM_DEVICE set to the device, then the full pour "
+                                    "benchmark at each --particles in float32, writing OUT/bench_N.json, OUT/pytest.txt "
+                                    "and OUT/summary.json.")
+    dc.add_argument("--device", type=_device, required=True, help="e.g. cuda:0")
+    dc.add_argument("--out", type=_output_dir, default="device-check", help="output directory [device-check]")
+    dc.add_argument("--particles", type=_integer("particles", lo=1), nargs="+", default=[10_000, 100_000, 1_000_000],
+                    help="pour sizes [10000 100000 1000000]")
+    dc.add_argument("--steps", type=_integer("steps", lo=1), default=15_000, help="timed steps [15000, the full pour]")
+    dc.add_argument("--tests", nargs="*", default=[], metavar="PYTEST_ARG",
+                    help="what pytest runs [the whole suite]; give --no-tests to skip it")
+    dc.add_argument("--no-tests", action="store_true", help="only the benchmark")
+    dc.set_defaults(func=_device_check, saved=_files_saved("out"))
     t = sub.add_parser("tradeoff", help="speed vs accuracy of the method choices (integrator, precision, damping, "
                                         "neighbour policy) over dt/t_R = 0.02-2",
                        description="Run single-contact (Chung & Ooi tests 1, 3, 4) and many-particle (pour, elastic "

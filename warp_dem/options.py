@@ -8,13 +8,32 @@ max_neighbors and damping_reference_speed as chosen, ``accuracy`` turned into th
 from __future__ import annotations
 
 import contextlib
+import os
 from dataclasses import dataclass, field
 
 from . import checks as ck
 
 INTEGRATORS = ("verlet", "euler", "verlet_predicted")
-#: the tangential spring's form that Options takes when none is given (``tangential_default`` sets it)
-_DEFAULTS = {"tangential": "incremental"}
+#: what Options takes when none is given: the tangential spring's form (``tangential_default`` sets it) and
+#: the device, from the environment variable WARP_DEM_DEVICE (``device_default`` sets it): one switch moves
+#: every simulation, the tests' included, to another device
+_DEFAULTS = {"tangential": "incremental", "device": os.environ.get("WARP_DEM_DEVICE", "").strip() or "cpu"}
+
+
+def default_device() -> str:
+    """The device of a simulation that names none: ``device_default``'s, else $WARP_DEM_DEVICE, else "cpu"."""
+    return _DEFAULTS["device"]
+
+
+@contextlib.contextmanager
+def device_default(device: str):
+    """Within the block, simulations (and validation cases) that name no device run on ``device``."""
+    ck.device("device", device)
+    old, _DEFAULTS["device"] = _DEFAULTS["device"], str(device)
+    try:
+        yield
+    finally:
+        _DEFAULTS["device"] = old
 
 
 @contextlib.contextmanager
@@ -32,7 +51,8 @@ def tangential_default(form: str):
 @dataclass(frozen=True, kw_only=True)
 class Options:
     """dt: time step [s]; None picks min(0.2 t_R, t_H/20) (``timestep.automatic_dt``).
-    device: a Warp device on this machine ("cpu", "cuda:0"). precision: "float32" or "float64" for the
+    device: a Warp device on this machine ("cpu", "cuda:0"); None: ``default_device()`` ($WARP_DEM_DEVICE,
+        else "cpu"). precision: "float32" or "float64" for the
     state and the contact history.
     integrator: "verlet" (velocity Verlet; dashpots see the half-step velocity, as LAMMPS/LIGGGHTS),
         "verlet_predicted" (dashpots see v_(n+1/2) + dt/2 a_n, closer to the full-step velocity) or
@@ -63,7 +83,7 @@ class Options:
     """
 
     dt: float | None = None
-    device: object = "cpu"
+    device: object = None
     precision: str = "float32"
     integrator: str | None = None
     accuracy: float | None = None
@@ -111,4 +131,9 @@ class Options:
         ck.real(name("energy_tolerance"), self.energy_tolerance, 0.0, lo_open=True, allowed="> 0")
         if self.accuracy is not None and (self.dt is not None or self.integrator is not None):
             raise ValueError("Simulation: accuracy= picks dt and integrator; give either accuracy or dt/integrator")
-        ck.device(name("device"), self.device)
+        if self.device is None:  # resolved now, so sim.options says where it runs
+            from_env = "WARP_DEM_DEVICE" in os.environ and _DEFAULTS["device"] == os.environ["WARP_DEM_DEVICE"].strip()
+            object.__setattr__(self, "device", _DEFAULTS["device"])
+            ck.device("WARP_DEM_DEVICE" if from_env else name("device"), self.device)
+        else:
+            ck.device(name("device"), self.device)

@@ -229,7 +229,7 @@ class NormalImpact:
 
 def normal_impact(solid: Solid | str, radius: float, speed: float, *, wall: bool, restitution: float = 1.0,
                   friction: float = 0.0, dt_fraction: float = 0.01, dt: float | None = None,
-                  gap_steps: float = 0.3, precision: str = "float64", device: str = "cpu",
+                  gap_steps: float = 0.3, precision: str = "float64", device: str | None = None,
                   case: str = "") -> NormalImpact:
     """Head-on impact of two identical spheres at +-``speed`` (relative 2 x speed) or, with ``wall``,
     of one sphere at ``speed`` on a perfectly rigid plane. dt = ``dt_fraction`` x elastic t_c (or ``dt``
@@ -352,7 +352,7 @@ class ObliqueImpact:
 
 def case4(theta: float, dt_fraction: float = 0.01, speed: float = 3.9, restitution: float = 0.98,
           friction: float = 0.092, material: str = "al_oxide", radius: float = 0.0025,
-          gap_steps: float = 0.3, precision: str = "float64", device: str = "cpu") -> ObliqueImpact:
+          gap_steps: float = 0.3, precision: str = "float64", device: str | None = None) -> ObliqueImpact:
     """Sphere hits the rigid plane z = 0 with |v| = ``speed`` at ``theta`` degrees from the normal,
     moving along +x, no initial spin. dt = ``dt_fraction`` x elastic t_c at the normal speed."""
     import warp_dem as wd
@@ -397,7 +397,7 @@ class CounterSpin:
 def case7(omega0: float, dt_fraction: float = 0.01, speed: float = 0.2, restitution: float = 0.5,
           friction: float = 0.4, material: str = "al_alloy_033", radius: float = 0.100,
           direction=(1.0, 0.0, 0.0), spin_axis=(0.0, 0.0, 1.0), gap_steps: float = 0.3,
-          precision: str = "float64", device: str = "cpu") -> CounterSpin:
+          precision: str = "float64", device: str | None = None) -> CounterSpin:
     """Two identical spheres approach along ``direction`` at +-``speed``, spinning +omega0 and -omega0
     about ``spin_axis`` (made perpendicular to ``direction``)."""
     import warp_dem as wd

@@ -107,7 +107,7 @@ def _contact_velocity(v, w, r1, r2):
 def spin_impact(solid: Solid | str, radius: float, v_n: float, v_t: float = 0.0, spin: float = 0.0, *,
                 friction: float, restitution: float, partner: tuple[Solid, float] | None = None,
                 dt_fraction: float = 0.01, gap_steps: float = 0.3, precision: str = "float64",
-                device: str = "cpu", case: str = "") -> SpinImpact:
+                device: str | None = None, case: str = "") -> SpinImpact:
     """Sphere 1 (``radius``, at v = (v_t, 0, -v_n), w = (0, -spin, 0), so that R w adds R spin to
     v_c,x) hits the plane z = 0, or with ``partner = (solid, radius)`` a sphere at rest below it.
     dt = ``dt_fraction`` x elastic Hertz t_c of the pair at v_n."""

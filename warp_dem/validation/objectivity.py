@@ -16,7 +16,7 @@ import math
 import numpy as np
 import warp as wp
 
-from warp_dem.options import _DEFAULTS
+from warp_dem.options import _DEFAULTS, default_device
 from warp_dem.physics.hertz_mindlin import make_pair_law
 from warp_dem.restitution import beta_no_tension
 
@@ -93,15 +93,16 @@ def run_sequence(normal, overlap, v_contact, xi_start=(0.0, 0.0, 0.0), restituti
     k = len(normal)
     twist = np.zeros(k) if twist is None else np.asarray(twist, dtype=np.float64)
     c = _contact(restitution)
-    out_fn = wp.zeros(k, dtype=scalar, device="cpu")
-    out_ft = wp.zeros(k, dtype=vec3, device="cpu")
-    out_xi = wp.zeros(k, dtype=vec3, device="cpu")
-    wp.launch(_sequence_kernel(scalar, tangential or _DEFAULTS["tangential"]), dim=1, device="cpu", inputs=[
-        wp.array(normal.astype(npt), dtype=vec3, device="cpu"),
-        wp.array(np.asarray(overlap, dtype=npt), dtype=scalar, device="cpu"),
-        wp.array(np.asarray(v_contact, dtype=npt), dtype=vec3, device="cpu"),
-        wp.array(twist.astype(npt), dtype=scalar, device="cpu"),
-        wp.array(np.asarray(xi_start, dtype=npt).reshape(1, 3), dtype=vec3, device="cpu"),
+    dev = default_device()  # the validation runs where the simulations do (validate --device)
+    out_fn = wp.zeros(k, dtype=scalar, device=dev)
+    out_ft = wp.zeros(k, dtype=vec3, device=dev)
+    out_xi = wp.zeros(k, dtype=vec3, device=dev)
+    wp.launch(_sequence_kernel(scalar, tangential or _DEFAULTS["tangential"]), dim=1, device=dev, inputs=[
+        wp.array(normal.astype(npt), dtype=vec3, device=dev),
+        wp.array(np.asarray(overlap, dtype=npt), dtype=scalar, device=dev),
+        wp.array(np.asarray(v_contact, dtype=npt), dtype=vec3, device=dev),
+        wp.array(twist.astype(npt), dtype=scalar, device=dev),
+        wp.array(np.asarray(xi_start, dtype=npt).reshape(1, 3), dtype=vec3, device=dev),
         scalar(c["r_eff"]), scalar(c["m_eff"]), scalar(c["youngs"]), scalar(c["shear"]), scalar(c["damping"]),
         scalar(friction), scalar(friction), scalar(dt), out_fn, out_ft, out_xi])
     return {"f_n": out_fn.numpy().astype(np.float64), "f_t": out_ft.numpy().astype(np.float64),

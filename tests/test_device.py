@@ -1,0 +1,58 @@
+"""One device switch: WARP_DEM_DEVICE (or ``device_default``) moves every simulation that names no device,
+the suite's included; ``warp-dem device-check`` runs the suite and the pour benchmark on a device."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import warp_dem as wd
+from warp_dem.cli import main
+from warp_dem.options import default_device, device_default
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _python(code, **env):
+    e = dict(os.environ, PYTHONPATH=str(ROOT), **env)
+    return subprocess.run([sys.executable, "-c", code], env=e, capture_output=True, text=True)
+
+
+def test_the_environment_variable_sets_the_default_device():
+    r = _python("import warp_dem as wd; print(wd.Options().device)", WARP_DEM_DEVICE="cpu")
+    assert r.stdout.strip() == "cpu", r.stderr
+    r = _python("import warp_dem as wd; wd.Options()", WARP_DEM_DEVICE="tpu:3")
+    assert r.returncode != 0 and "WARP_DEM_DEVICE='tpu:3' is not a device on this machine; available: cpu" in r.stderr
+
+
+def test_device_default_moves_simulations_that_name_none():
+    assert wd.Options().device == default_device()
+    with device_default("cpu"):
+        assert wd.Options().device == "cpu"
+    with pytest.raises(ValueError, match="device='cuda:99' is not a device on this machine"):
+        with device_default("cuda:99"):
+            pass
+    assert wd.Options(device="cpu").device == "cpu"
+
+
+def test_validate_and_bench_check_their_device(capsys):
+    assert main(["validate", "--quick", "--device", "cuda:99"]) == 2
+    assert "device='cuda:99' is not a device on this machine" in capsys.readouterr().err
+    assert main(["bench", "--particles", "1000", "--steps", "10", "--device", "cpu", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["device"] == "cpu" and r["device_name"] == "CPU" and r["timer"] == "perf_counter after synchronize"
+
+
+def test_device_check_writes_the_suite_line_and_the_benchmarks(tmp_path, capsys):
+    out = tmp_path / "dc"
+    assert main(["device-check", "--device", "cpu", "--out", str(out), "--particles", "1000", "2000",
+                 "--steps", "20", "--tests", "tests/test_files.py"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["device"] == "cpu" and s["tests"]["status"] == 0 and " passed in " in s["tests"]["line"]
+    assert [b["particles"] for b in s["bench"]] == [1000, 2025]  # 2000 rounds up to the 9 x 9 x 25 lattice
+    one = json.loads((out / "bench_1000.json").read_text())
+    assert one["steps"] == 20 and one["particle_steps_per_second"] > 0
+    assert (out / "pytest.txt").read_text().count("passed") >= 1
