@@ -110,12 +110,14 @@ def test_ctrl_c_stops_cleanly_with_a_checkpoint_that_resumes(tmp_path):
 
 
 def test_an_event_switches_a_wall_off_at_its_time(tmp_path):
-    """A sphere resting on the floor falls freely from the moment an event switches the floor off."""
+    """A sphere resting on the floor falls freely from the moment an event switches the floor off, and
+    coasts from the moment another switches gravity off."""
     text = ('[materials.m]\ndensity = 2500.0\nyoungs_modulus = 5e7\npoisson_ratio = 0.25\nrestitution = 0.5\n'
             'friction = 0.3\n[[walls]]\ntype = "plane"\nname = "floor"\npoint = [0, 0, 0]\nnormal = [0, 0, 1]\n'
             '[[spheres]]\nmaterial = "m"\npositions = [[0.0, 0.0, 0.005]]\nradii = 0.005\n'
             '[simulation]\nprecision = "float64"\ncheck_every = 100\n'
-            '[run]\nduration = 0.1\nfps = 100.0\n[[run.events]]\ntime = 0.05\nwall = "floor"\nenabled = false\n')
+            '[run]\nduration = 0.1\nfps = 100.0\n[[run.events]]\ntime = 0.05\nwall = "floor"\nenabled = false\n'
+            '[[run.events]]\ntime = 0.08\ngravity = [0.0, 0.0, 0.0]\n')
     path = tmp_path / "fall.toml"
     path.write_text(text)
     out = tmp_path / "fall.usda"
@@ -123,12 +125,13 @@ def test_an_event_switches_a_wall_off_at_its_time(tmp_path):
     d = read_usd(out)
     vz = d["velocities"][:, 0, 2].astype(np.float64)
     t = np.arange(d["frames"]) / d["fps"]
-    before, after = t < 0.05 - 1e-9, t > 0.05 + 1e-9
+    before, after, coast = t < 0.05 - 1e-9, (t > 0.05 + 1e-9) & (t <= 0.08 + 1e-9), t > 0.09
     assert np.all(np.abs(d["positions"][before, 0, 2] - 0.005) < 1e-4) and np.all(np.abs(vz[before]) < 1e-3)
     slope, at0 = np.polyfit(t[after], vz[after], 1)  # free fall: v = v_e - g (t - t_e), v_e about 0
     assert slope == pytest.approx(-9.81, rel=1e-4)
     dt = 1.0 / (d["fps"] * round(1.0 / (d["fps"] * 2.98e-5)))  # the run's dt, from the frame rate's whole steps
     assert abs(-at0 / slope - 0.05) < 3 * dt + abs(vz[before]).max() / 9.81  # it started falling at the event
+    assert np.ptp(vz[coast]) < 1e-6 and vz[coast][0] == pytest.approx(-9.81 * 0.03, rel=0.01)  # no gravity
 
 
 @pytest.mark.parametrize("args, says", [

@@ -58,7 +58,8 @@ def _everything() -> wd.Scene:
     s.add_outlet((0.0, 0.0, -0.1), (0.1, 0.1, -0.05))
     s.settings = RunSettings(simulation={"precision": "float64", "check_every": 100, "skin": 1e-4},
                              duration=0.25, fps=30.0, checkpoint_every=0.1,
-                             events=[Event(0.1, 1, False, None), Event(0.2, 2, None, wd.Motion(linear_velocity=(0, 0, 1)))],
+                             events=[Event(0.1, 1, False, None), Event(0.2, 2, None, wd.Motion(linear_velocity=(0, 0, 1))),
+                                     Event(0.22, None, gravity=(0.0, 0.0, -1.0))],
                              output={"usd": "x.usdc", "vtk": "x_vtk"})
     return s
 
@@ -142,6 +143,9 @@ PLANE = '[[walls]]\ntype = "plane"\npoint = [0, 0, 0]\nnormal = [0, 0, 1]\nname 
     (PLANE + '[[run.events]]\ntime = 0.1\nwall = 0\nenabled = "no"\n', "run.events[0]",
      "enabled='no' must be True or False"),
     ('[output]\nusd = 3\n', "output.usd", "usd=3 must be a path"),
+    ('[[run.events]]\ntime = 0.1\nenabled = false\n', "run.events[0]", "give wall with enabled and/or motion, "
+                                                                         "and/or gravity"),
+    ('[[run.events]]\ntime = 0.1\ngravity = [0, 0]\n', "run.events[0]", "gravity"),
     ('[domain]\nlower = [0, 0, 0]\n', "domain", "missing key 'upper'"),
 ])
 def test_errors_name_the_file_table_key_value_and_what_is_allowed(tmp_path, text, where, says):
@@ -151,6 +155,16 @@ def test_errors_name_the_file_table_key_value_and_what_is_allowed(tmp_path, text
         wd.Scene.from_toml(path)
     msg = str(e.value)
     assert msg.startswith(f"{path}: ") and where in msg and says in msg, msg
+
+
+def test_a_mesh_file_scaled_and_transformed(tmp_path):
+    """scale, then the 4x4 transform, as load_mesh: a unit triangle in mm, turned 90 degrees about z, raised."""
+    np.savez(tmp_path / "tri.npz", vertices=np.array([[0.0, 0, 0], [1000, 0, 0], [0, 1000, 0]]),
+             triangles=np.array([[0, 1, 2]]))
+    (tmp_path / "m.toml").write_text('[[walls]]\ntype = "mesh"\nfile = "tri.npz"\nscale = 0.001\n'
+                                     'transform = [[0, -1, 0, 0], [1, 0, 0, 0], [0, 0, 1, 0.5], [0, 0, 0, 1]]\n')
+    v = wd.Scene.from_toml(tmp_path / "m.toml").meshes[0].vertices
+    assert sorted(map(tuple, np.round(v, 12).tolist())) == [(-1.0, 0.0, 0.5), (0.0, 0.0, 0.5), (0.0, 1.0, 0.5)]
 
 
 def test_a_missing_scene_file(tmp_path):

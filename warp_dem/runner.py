@@ -238,18 +238,22 @@ def execute(p: Plan, progress: bool = True, log=None) -> dict:
                 "scene": os.fspath(p.scene_path), "command": p.command}
     out = _Outputs(p, sim, interval, first, metadata)
     bar = _Progress(end - s0) if progress else None
-    stepping, saved_checkpoint, hold = 0.0, None, _Hold()
+    stepping, psteps, saved_checkpoint, hold = 0.0, 0, None, _Hold()
     try:
         with hold:
             if first is None:
                 out.write()
             while sim.steps < end and hold.signal is None:
                 for e in events.get(sim.steps, ()):  # before the step; a resumed run applies those at its start
-                    sim.set_wall(e.wall, enabled=e.enabled, motion=e.motion)
+                    if e.wall is not None:
+                        sim.set_wall(e.wall, enabled=e.enabled, motion=e.motion)
+                    if e.gravity is not None:
+                        sim.set_gravity(e.gravity)
                 targets = [end, (sim.steps // spf + 1) * spf] + [k for k in events if k > sim.steps]
                 if every:
                     targets.append((sim.steps // every + 1) * every)
                 k = min(min(targets) - sim.steps, sim.check_every)
+                psteps += sim.num_active * k  # particles come and go only at the checks, at a call's end
                 t0 = time.perf_counter()
                 sim.step(k)
                 stepping += time.perf_counter() - t0
@@ -267,7 +271,7 @@ def execute(p: Plan, progress: bool = True, log=None) -> dict:
         out.close()
     summary = {"scene": os.fspath(p.scene_path), "particles": sim.num_active, "steps": sim.steps - s0,
                "time": sim.time, "dt": dt, "frames": out.frames, "fps": 1.0 / interval,
-               "stepping_seconds": stepping, "usd": p.usd and str(p.usd), "vtk": p.vtk and str(p.vtk),
+               "stepping_seconds": stepping, "particle_steps": psteps, "usd": p.usd and str(p.usd), "vtk": p.vtk and str(p.vtk),
                "checkpoint": saved_checkpoint and str(saved_checkpoint)}
     if hold.signal is not None:
         sim.save(p.checkpoint)
@@ -283,10 +287,10 @@ def execute(p: Plan, progress: bool = True, log=None) -> dict:
 
 
 def summary_line(s: dict) -> str:
-    rate = s["particles"] * s["steps"] / s["stepping_seconds"] if s["stepping_seconds"] > 0 else math.nan
+    rate = s["particle_steps"] / s["stepping_seconds"] if s["stepping_seconds"] > 0 else math.nan
     files = [f for f in (s.get("usd"), s.get("vtk") and f"{s['vtk']}/run.pvd", s.get("preview"),
                          s.get("checkpoint")) if f]
-    return (f"{s['particles']} particles, {s['steps']} steps to t = {s['time']:.4g} s (dt {s['dt']:.3g} s), "
+    return (f"{s['particles']} particles at the end, {s['steps']} steps to t = {s['time']:.4g} s (dt {s['dt']:.3g} s), "
             f"{s['frames']} frames at {s['fps']:.4g} fps; {s['stepping_seconds']:.2f} s stepping "
             f"({rate:.3g} particle-steps/s), {s['seconds']:.2f} s in all"
             + (f" -> {', '.join(files)}" if files else ""))

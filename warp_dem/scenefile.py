@@ -19,14 +19,14 @@ The layout (every table optional except what a run needs; ``examples/scenes/`` h
       positions = [[x, y, z], ...]  radii = r | [r, ...]  velocities, angular_velocities
       | file = "beads.npz" | "beads.csv"          # columns x y z radius [vx vy vz wx wy wz] [material]
       | fill = {lower, upper, radii, count | packing_fraction, seed, velocity, max_tries}
-    [[walls]]  type = "plane": point, normal  |  type = "mesh": file, scale, prim_path
+    [[walls]]  type = "plane": point, normal  |  type = "mesh": file, scale, transform (4x4), prim_path
                name, material, surface_velocity, motion = {linear_velocity, angular_velocity, origin,
                start, stop}
     [[inlets]]   Scene.add_inlet's keys; material = "name" or [["name", fraction], ...]
     [[outlets]]  lower, upper          [domain]  lower, upper
     [simulation] Options' fields (dt or accuracy, precision, device, ...)
     [run]        duration [s], fps, checkpoint_every [s]; [[run.events]] time, wall (name or id),
-                 enabled, motion
+                 enabled, motion; or time, gravity
     [output]     usd, vtk, preview (paths), checkpoint
 Radii: a number [m], or {distribution = "uniform", lo, hi} | {distribution = "choice", values,
 weights} | {distribution = "normal", mean, std, lo, hi} | {distribution = "lognormal", median, sigma,
@@ -57,12 +57,14 @@ class SceneFileError(ValueError):
 
 @dataclass
 class Event:
-    """At ``time`` [s], switch wall ``wall`` (its id) on or off (``enabled``) and/or give it ``motion``."""
+    """At ``time`` [s], switch wall ``wall`` (its id) on or off (``enabled``) and/or give it ``motion``
+    (``sim.set_wall``), and/or set ``gravity`` [m/s^2] (``sim.set_gravity``); ``wall`` None: gravity only."""
 
     time: float
-    wall: int
+    wall: int | None
     enabled: bool | None = None
     motion: Motion | None = None
+    gravity: tuple | None = None
 
 
 @dataclass
@@ -237,13 +239,18 @@ def _add_wall(r: _Reader, scene, where: str, d: dict, materials: dict):
                       motion=_motion(r, f"{where}.motion", d.get("motion")),
                       surface_velocity=d.get("surface_velocity"))
     if kind == "mesh":
-        r.table(where, d, common + ("file", "scale", "prim_path"), required=("file",))
+        r.table(where, d, common + ("file", "scale", "transform", "prim_path"), required=("file",))
         p = r.file(where, d["file"])
         if p.suffix == ".npz":  # exact: what to_toml writes
             with np.load(p) as z:
-                v, t = z["vertices"] * d.get("scale", 1.0), z["triangles"]
-        else:
-            v, t = r.call(where, load_mesh, p, scale=d.get("scale", 1.0), prim_path=d.get("prim_path"))
+                v, t = z["vertices"] * r.call(where, ck.real, "scale", d.get("scale", 1.0), 0.0, lo_open=True), \
+                    z["triangles"]
+            if "transform" in d:
+                m = r.call(where, ck.real_array, "transform", d["transform"], (4, 4))
+                v = v @ m[:3, :3].T + m[:3, 3]
+        else:  # scale, then the 4x4 transform (acting on column vectors), as load_mesh does
+            v, t = r.call(where, load_mesh, p, scale=d.get("scale", 1.0), transform=d.get("transform"),
+                          prim_path=d.get("prim_path"))
         return r.call(where, scene.add_mesh, v, t, material=_material(r, where, d.get("material"), materials, True),
                       motion=_motion(r, f"{where}.motion", d.get("motion")),
                       surface_velocity=d.get("surface_velocity"), name=d.get("name"))
@@ -330,19 +337,23 @@ def _settings(r: _Reader, doc: dict, walls: dict, num_walls: int) -> RunSettings
                                     lo_open=True)
     for k, e in enumerate(r.tables("run.events", run.get("events", []))):
         where = f"run.events[{k}]"
-        r.table(where, e, ("time", "wall", "enabled", "motion"), required=("time", "wall"))
-        w = e["wall"]
-        if isinstance(w, str):
+        r.table(where, e, ("time", "wall", "enabled", "motion", "gravity"), required=("time",))
+        w = e.get("wall")
+        if w is None:
+            if "gravity" not in e or "enabled" in e or "motion" in e:
+                r.fail(where, "give wall with enabled and/or motion, and/or gravity")
+        elif isinstance(w, str):
             if w not in walls:
                 r.fail(where, f"wall={w!r}; allowed: a wall's name ({', '.join(walls) or 'none named'}) or id")
             w = walls[w]
         else:
             w = r.call(where, ck.integer, "wall", w, 0, max(num_walls - 1, 0))
-        if "enabled" not in e and "motion" not in e:
-            r.fail(where, "give enabled and/or motion")
+        if w is not None and "enabled" not in e and "motion" not in e:
+            r.fail(where, "give enabled and/or motion for the wall")
+        g = None if "gravity" not in e else tuple(float(x) for x in r.call(where, ck.vec3, "gravity", e["gravity"]))
         s.events.append(Event(r.call(where, ck.real, "time", e["time"], 0.0), w,
                               None if "enabled" not in e else r.call(where, ck.flag, "enabled", e["enabled"]),
-                              _motion(r, f"{where}.motion", e.get("motion"))))
+                              _motion(r, f"{where}.motion", e.get("motion")), g))
     s.events.sort(key=lambda ev: ev.time)
     return s
 
@@ -442,7 +453,9 @@ def to_toml(scene, path) -> list[str]:
         run = {"duration": s.duration, "fps": s.fps, "checkpoint_every": s.checkpoint_every}
         out.append("\n[run]\n" + "".join(f"{k} = {_value(v)}\n" for k, v in run.items() if v is not None))
         for e in s.events:
-            d = {"time": e.time, "wall": e.wall}
+            d = {"time": e.time} if e.wall is None else {"time": e.time, "wall": e.wall}
+            if e.gravity is not None:
+                d["gravity"] = list(e.gravity)
             if e.enabled is not None:
                 d["enabled"] = e.enabled
             if e.motion is not None:
