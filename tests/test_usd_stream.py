@@ -102,3 +102,32 @@ def test_a_reader_of_a_stale_cached_layer_gets_the_disk(tmp_path):
     del held
     assert not any(".tmp" in p.name for p in tmp_path.rglob("*"))
     assert os.path.getsize(path) > 0
+
+
+def test_read_frame_reads_one_frame_as_read_usd_does(tmp_path):
+    from warp_dem.usd import read_frame
+
+    rng = np.random.default_rng(5)
+    fixed, varying = tmp_path / "f.usdc", tmp_path / "v.usdc"
+    with UsdWriter(fixed, np.linspace(1e-3, 2e-3, N), save_every=3, materials=np.arange(N) % 2) as w:
+        for _ in range(7):
+            w.write_frame(*_frame(rng))
+    with UsdWriter(varying, None, save_every=3) as w:
+        for n in (4, 0, 9):
+            w.write_frame(*_frame(rng, n), ids=np.arange(n) * 2, radii=np.full(n, 1e-3), materials=np.ones(n))
+    d = read_usd(fixed)
+    for k in (0, 3, -1):
+        f = read_frame(fixed, k)
+        assert f["frames"] == 7 and f["frame"] == k % 7
+        for key in ("positions", "orientations", "velocities", "angular_velocities"):
+            np.testing.assert_array_equal(f[key], d[key][k])
+        np.testing.assert_array_equal(f["ids"], d["ids"])
+        np.testing.assert_allclose(f["radii"], d["radii"], rtol=1e-7)
+        np.testing.assert_array_equal(f["materials"], d["materials"])
+    v = read_usd(varying)
+    for k in range(3):
+        f = read_frame(varying, k)
+        np.testing.assert_array_equal(f["ids"], v["ids"][k])
+        np.testing.assert_array_equal(f["positions"], v["positions"][k])
+    with pytest.raises(ValueError, match=r"frame=7 is out of range; allowed: 0..6 \(or -7..-1"):
+        read_frame(fixed, 7)

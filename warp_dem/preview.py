@@ -348,17 +348,10 @@ def _stage_walls(path, frame):
 def preview_usd(path, frame, out, width=800, height=600, camera=None) -> dict:
     """Render frame ``frame`` (negative: from the end) of a USD file written by warp_dem.usd.UsdWriter,
     walls included, and write it as PNG to ``out``. Returns {"path", "frame", "spheres", "seconds"}."""
-    from .usd import read_usd
+    from .usd import read_frame
 
-    data = read_usd(path)
-    f = data["frames"]
-    k = checks.integer("frame", frame)
-    k = k + f if k < 0 else k
-    if not 0 <= k < f:
-        raise ValueError(f"frame={frame} is out of range; allowed: 0..{f - 1} (or -{f}..-1 from the end)"
-                         if f else f"frame={frame}: the file {os.fspath(path)!r} holds no frames")
-    radii = data["radii"][k] if data.get("varying") else data["radii"]
-    x, q = data["positions"][k], data["orientations"][k]
+    data = read_frame(path, frame)  # that frame only: a long run's file may hold gigabytes
+    k, x, q, radii = data["frame"], data["positions"], data["orientations"], data["radii"]
     walls = _stage_walls(path, k)  # time code = frame index in files from UsdWriter
     start = time.perf_counter()
     image = render(x, radii, q, meshes=walls, width=width, height=height, camera=camera)

@@ -581,6 +581,39 @@ def read_usd(path):
     }
 
 
+def read_frame(path, frame: int) -> dict:
+    """One frame of a file written by UsdWriter (frame < 0 counts from the end), without reading the
+    others: {"frames", "frame", "ids", "radii", "materials", "positions", "orientations", "velocities",
+    "angular_velocities"} (SI units, rad/s). ValueError naming ``frame`` when it is out of range."""
+    stage = _open_stage(path)
+    pi = next((UsdGeom.PointInstancer(p) for p in stage.Traverse() if p.IsA(UsdGeom.PointInstancer)), None)
+    if pi is None:
+        raise ValueError(f"path={os.fspath(path)!r} holds no PointInstancer")
+    times = pi.GetPositionsAttr().GetTimeSamples()
+    f = len(times)
+    k = checks.integer("frame", frame)
+    k = k + f if k < 0 else k
+    if not 0 <= k < f:
+        raise ValueError(f"frame={frame} is out of range; allowed: 0..{f - 1} (or -{f}..-1 from the end)"
+                         if f else f"frame={frame}: the file {os.fspath(path)!r} holds no frames")
+    t = Usd.TimeCode(times[k])
+
+    def get(attr, dtype, width=None):
+        a = np.asarray(attr.Get(t), dtype)
+        return a.reshape(-1, width) if width else a
+
+    api = UsdGeom.PrimvarsAPI(pi.GetPrim())
+    out = {"frames": f, "frame": k, "ids": get(pi.GetIdsAttr(), np.int64),
+           "radii": get(api.GetPrimvar("radius").GetAttr(), np.float64),
+           "positions": get(pi.GetPositionsAttr(), np.float32, 3),
+           "orientations": get(pi.GetOrientationsAttr(), np.float32, 4),
+           "velocities": get(pi.GetVelocitiesAttr(), np.float32, 3),
+           "angular_velocities": np.radians(get(pi.GetAngularVelocitiesAttr(), np.float64, 3))}
+    out["materials"] = get(api.GetPrimvar("materialIndex").GetAttr(), np.int64) if api.GetPrimvar(
+        "materialIndex").HasValue() else np.zeros(len(out["ids"]), np.int64)
+    return out
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="python -m warp_dem.usd", description=__doc__.splitlines()[0])
     parser.add_argument("--write-prototype", metavar="PATH", required=True,
