@@ -76,6 +76,18 @@ def test_a_resumed_run_continues_its_outputs_bit_for_bit(tmp_path, capsys):
     np.testing.assert_array_equal(va, vb)
     assert not np.array_equal(ua[3], ua[6])  # the spheres moved after the checkpoint
     assert _valid(part[0]) == []
+    # resumed into new outputs: they hold frames 4-6 only, at their own time codes and file numbers
+    new = [str(tmp_path / "c.usdc"), str(tmp_path / "c_vtk")]
+    assert main(["run", str(scene), "--duration", "0.1", "--out", new[0], "--vtk", new[1], "--resume", str(ckpt),
+                 "--quiet"]) == 0
+    stage = Usd.Stage.Open(new[0])
+    pi = stage.GetPrimAtPath("/World/Particles")
+    assert pi.GetAttribute("positions").GetTimeSamples() == [4.0, 5.0, 6.0] and stage.GetStartTimeCode() == 4.0
+    (uc, vc) = _frames(*new)
+    np.testing.assert_array_equal(uc, ua[4:])
+    np.testing.assert_array_equal(vc, va[4:])
+    assert [f for _, p, f in read_pvd(Path(new[1]) / "run.pvd") if p == 0] == [f"particles_{k:06d}.vtp" for k in (4, 5, 6)]
+    assert _valid(new[0]) == []
 
 
 def test_ctrl_c_stops_cleanly_with_a_checkpoint_that_resumes(tmp_path):

@@ -240,7 +240,7 @@ class UsdWriter:
         save_every = checks.integer("save_every", save_every, lo=1)
         checks.choice("up_axis", up_axis, ("Y", "Z"))
         self._n, self._save_every = radii.size, save_every
-        self._frames, self._saved_frames, self._closed = 0, -1, False
+        self._closed = False
         self._reach = _REACH * radii  # (N,) m, for the instancer's extent
         # One fixed name per target, so that a run killed mid-save (SIGKILL: no finally runs) leaves a
         # temporary that the next writer for the same target recognises and removes.
@@ -248,7 +248,9 @@ class UsdWriter:
         self._clips = self._path.with_name(self._path.name + ".clips")  # the clip layers and their manifest
         self._clip_starts, self._clip_attrs = [], set()  # first frame of each clip; attribute paths in clips
         self._block, self._block_bytes = [], 0  # frames not on disk yet: (time code, [(attribute, value)])
-        kept = [] if continue_after is None else self._clips_until(checks.integer("continue_after", continue_after, 0))
+        first = 0 if continue_after is None else checks.integer("continue_after", continue_after, 0) + 1
+        # a resumed run continues the file's clips; into a file that is not there, it starts at its own frame
+        kept = self._clips_until(first - 1) if continue_after is not None and self._path.exists() else []
         self._remove_leftovers(keep={f"{k:06d}.usdc" for k in range(len(kept))} | ({"manifest.usda"} if kept else set()))
 
         # In memory: the target file is only ever replaced whole (see _save).
@@ -256,7 +258,7 @@ class UsdWriter:
         _set_stage_units(stage, up_axis)
         stage.SetTimeCodesPerSecond(float(fps))
         stage.SetFramesPerSecond(float(fps))
-        stage.SetStartTimeCode(0.0)
+        stage.SetStartTimeCode(float(first))
         stage.SetEndTimeCode(0.0)  # raised to the last frame at each save
         stage.SetDefaultPrim(UsdGeom.Xform.Define(stage, "/World").GetPrim())
         if metadata:
@@ -279,12 +281,14 @@ class UsdWriter:
                        pi.CreateExtentAttr())
         self._define_walls(planes, bounds)
         self._define_meshes(meshes)
+        self._frames = first  # time code = frame index, also in a resumed run
+        self._saved_frames = first if continue_after is not None else -1  # a new file is written even empty
+        self._written = 0  # frames this writer wrote
         if kept:  # a resumed run: the clips so far, as the file listed them
             manifest = Sdf.Layer.FindOrOpen(str(self._clips / "manifest.usda"))
             manifest.Reload(force=True)
             manifest.Traverse("/", lambda p: self._clip_attrs.add(p) if p.IsPropertyPath() else None)
             self._clip_starts = kept
-            self._frames = self._saved_frames = continue_after + 1
             self._author_clips()
 
     def _set_who(self, t, ids, radii, materials):
@@ -437,8 +441,9 @@ class UsdWriter:
         self._block.append((t, values))
         self._block_bytes += n * (44 + (32 if self._varying else 0))
         self._frames += 1
+        self._written += 1
         full = self._block_bytes * (len(self._block) + 1) / len(self._block) > BLOCK_BYTES
-        if self._frames == 1 or self._frames % self._save_every == 0 or full:
+        if self._written == 1 or self._frames % self._save_every == 0 or full:
             self._save()  # the first frame too, so the file exists early
         return self._frames - 1
 

@@ -178,7 +178,10 @@ class VtkWriter:
     def _continue(self, last: int):
         """Keep run.pvd's entries up to particle frame ``last`` (and the walls listed beside them)."""
         pvd = self.directory / "run.pvd"
-        entries = read_pvd(pvd) if pvd.is_file() else []
+        if not pvd.is_file():  # a new directory: the series starts at the resumed run's own frame
+            self._frames = last + 1
+            return
+        entries = read_pvd(pvd)
         frames = {f: t for t, p, f in entries if p == 0}
         name = f"particles_{last:06d}.vtp"
         if name not in frames:
