@@ -63,11 +63,11 @@ class _Progress:
     """A bar redrawn in place on a terminal; anywhere else (a log file, a CI pipe, where carriage returns
     would pile up into one huge line) a plain line at most every ``every`` seconds, with an ETA."""
 
-    def __init__(self, total: int, stream=None, every: float = 5.0, clock=time.perf_counter):
+    def __init__(self, total: int, stream=None, every: float = 5.0, clock=time.perf_counter, label: str = "record"):
         self.stream = sys.stderr if stream is None else stream
         isatty = getattr(self.stream, "isatty", None)
         self.tty = bool(isatty and isatty())
-        self.total, self.every, self.clock = total, every, clock
+        self.total, self.every, self.clock, self.label = total, every, clock, label
         self.start = self.last = clock()
         self.drawn = False
 
@@ -81,7 +81,7 @@ class _Progress:
             self.drawn = True
         elif now - self.last >= self.every:
             self.last = now
-            self.stream.write(f"record: {100 * frac:.0f}% done, t={sim_time:.3f} s, ETA {eta:.0f} s\n")
+            self.stream.write(f"{self.label}: {100 * frac:.0f}% done, t={sim_time:.3f} s, ETA {eta:.0f} s\n")
         else:
             return
         self.stream.flush()

@@ -237,7 +237,7 @@ def execute(p: Plan, progress: bool = True, log=None) -> dict:
     metadata = {"warp_dem": __version__, "dt": repr(dt), "precision": sim.options.precision,
                 "scene": os.fspath(p.scene_path), "command": p.command}
     out = _Outputs(p, sim, interval, first, metadata)
-    bar = _Progress(end - s0) if progress else None
+    bar = _Progress(end - s0, label="run") if progress else None
     stepping, psteps, saved_checkpoint, hold = 0.0, 0, None, _Hold()
     try:
         with hold:
