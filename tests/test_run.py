@@ -178,3 +178,15 @@ def test_a_run_that_blows_up_stops_with_the_diagnostic_and_keeps_its_frames(tmp_
     assert err.startswith("warp-dem run: error: ") and "step" in err and "particle" in err and "dt" in err, err
     d = read_usd(out)
     assert d["frames"] >= 1 and _valid(out) == []
+
+
+def test_vtk_walls_carry_the_scene_wall_ids(tmp_path):
+    """The silo adds its two meshes before its four planes: in the walls series the floor's 8 triangles
+    are wall 0, the gate's 2 wall 1, and the planes' squares walls 2-5, as in the scene file."""
+    out = tmp_path / "vtk"
+    assert main(["run", str(ROOT / "examples" / "scenes" / "silo.toml"), "--duration", "0.01", "--fps", "100",
+                 "--vtk", str(out), "--quiet"]) == 0
+    walls = [f for _, p, f in read_pvd(out / "run.pvd") if p == 1]
+    assert len(walls) == 2 and walls[0] == walls[1]  # nothing moved: one file for both frames
+    wall = read_vtp(out / walls[0])["cell_data"]["wall"]
+    assert np.bincount(wall).tolist() == [8, 2, 1, 1, 1, 1]
