@@ -180,9 +180,10 @@ def test_a_run_that_blows_up_stops_with_the_diagnostic_and_keeps_its_frames(tmp_
     assert d["frames"] >= 1 and _valid(out) == []
 
 
-def test_vtk_walls_carry_the_scene_wall_ids(tmp_path):
+def test_vtk_walls_carry_the_scene_wall_ids(tmp_path, monkeypatch):
     """The silo adds its two meshes before its four planes: in the walls series the floor's 8 triangles
     are wall 0, the gate's 2 wall 1, and the planes' squares walls 2-5, as in the scene file."""
+    monkeypatch.chdir(tmp_path)  # the file's own output.usd (silo.usdc) goes here, not into the checkout
     out = tmp_path / "vtk"
     assert main(["run", str(ROOT / "examples" / "scenes" / "silo.toml"), "--duration", "0.01", "--fps", "100",
                  "--vtk", str(out), "--quiet"]) == 0
