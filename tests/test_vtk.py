@@ -205,13 +205,13 @@ def test_crash_safety(tmp_path, monkeypatch):
         w.write_frame(2.0, **f)
     monkeypatch.undo()
     assert w.frames == 2 and listed_frames(tmp_path) == ["particles_000000.vtp", "particles_000001.vtp"]
-    assert not list(tmp_path.glob(".*.tmp"))
+    assert not list(tmp_path.glob(".*.tmp*"))
     assert w.write_frame(2.0, **f) == 2 and len(listed_frames(tmp_path)) == 3
 
     # Killed without close(), leaving temporaries: the next writer removes ours and nothing of the user's.
     del w
-    (tmp_path / ".particles_000003.vtp.tmp").write_bytes(b"<VTKFile half")
-    (tmp_path / ".run.pvd.tmp").write_bytes(b"<VTKFile")
+    (tmp_path / ".particles_000003.vtp.tmp.vtp").write_bytes(b"<VTKFile half")
+    (tmp_path / ".run.pvd.tmp.pvd").write_bytes(b"<VTKFile")
     (tmp_path / ".notes.tmp").write_text("the user's")
     w = VtkWriter(tmp_path)
     assert sorted(p.name for p in tmp_path.glob(".*")) == [".notes.tmp"]
@@ -233,7 +233,7 @@ def test_every_file_goes_through_an_fsynced_temporary_and_run_pvd_last(tmp_path,
         src, dst = Path(src), Path(dst)
         st = os.stat(src)
         assert (st.st_dev, st.st_ino) in synced
-        assert src.parent == dst.parent and src.name == f".{dst.name}.tmp"
+        assert src.parent == dst.parent and src.name == f".{dst.name}.tmp{dst.suffix}"  # files.atomic_path's name
         if dst.name == "run.pvd":
             for _, _, file in read_pvd(src):
                 read_vtp(tmp_path / file)
@@ -251,19 +251,19 @@ def test_every_file_goes_through_an_fsynced_temporary_and_run_pvd_last(tmp_path,
 
 
 def test_sigkill_mid_run_leaves_a_valid_collection(tmp_path):
-    """A real kill -9 at an arbitrary point of a writing loop. The module is loaded by path so the child
-    starts fast (warp_dem/__init__ imports Warp, vtk.py needs only numpy)."""
+    """A real kill -9 at an arbitrary point of a writing loop."""
     child = f"""
-import importlib.util, numpy as np
-spec = importlib.util.spec_from_file_location("v", {str(Path(vtk_module.__file__))!r})
-v = importlib.util.module_from_spec(spec); spec.loader.exec_module(v)
+import numpy as np
+import warp_dem.vtk as v
 w = v.VtkWriter({str(tmp_path)!r}, planes=[((0, 0, 0), (0, 0, 1))])
 for k in range(100000):
     n = 2000 + k
     w.write_frame(k, np.arange(n), np.zeros((n, 3)), np.ones(n), np.zeros((n, 3)), np.zeros((n, 3)),
                   np.zeros(n, int), walls_enabled=[k % 2 == 0])
 """
-    proc = subprocess.Popen([sys.executable, "-c", child])
+    root = str(Path(vtk_module.__file__).resolve().parents[1])
+    env = dict(os.environ, PYTHONPATH=root + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.Popen([sys.executable, "-c", child], env=env)
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and proc.poll() is None:
@@ -280,7 +280,7 @@ for k in range(100000):
         d = read_vtp(tmp_path / file)
         assert len(d["points"]) == (2000 + int(t) if part == 0 else 4 * (int(t) % 2 == 0))
     VtkWriter(tmp_path)
-    assert not list(tmp_path.glob(".*.tmp"))
+    assert not list(tmp_path.glob(".*.tmp*"))
 
 
 @pytest.mark.parametrize("change, message", [
@@ -309,12 +309,12 @@ def test_frame_errors_name_the_argument_and_write_nothing(tmp_path, change, mess
 
 def test_construction_errors(tmp_path):
     missing = tmp_path / "no_such_parent" / "out"
-    with pytest.raises(OSError, match=r"directory: cannot create .*no_such_parent.*parent does not exist"):
+    with pytest.raises(OSError, match=r"directory=.*no_such_parent.*: directory .*no_such_parent' does not exist"):
         VtkWriter(missing)
     assert not missing.parent.exists()  # one level only: the parent is not created
     a_file = tmp_path / "a_file"
     a_file.write_text("x")
-    with pytest.raises(OSError, match=r"directory: .*a_file.* is not a directory"):
+    with pytest.raises(OSError, match=r"directory=.*a_file' exists and is not a directory"):
         VtkWriter(a_file)
     with pytest.raises(ValueError, match=r"meshes\[0\] triangles: expected indices in \[0, 4\), got 1\.\.4"):
         VtkWriter(tmp_path / "x", meshes=[("tet", TET_V, TET_T + 1)])

@@ -9,7 +9,6 @@ sampling: the same input gives the same bytes. The PNG writer uses only zlib and
 
 import os
 import struct
-import tempfile
 import time
 import zlib
 
@@ -17,6 +16,7 @@ import numpy as np
 import warp as wp
 
 from . import checks
+from .files import write_bytes
 
 SPHERE_COLOR = (0.72, 0.72, 0.70)
 WALL_COLOR = (0.62, 0.68, 0.78)
@@ -287,8 +287,8 @@ def render(positions, radii, orientations=None, meshes=(), planes=(), width=800,
 
 
 def write_png(path, image):
-    """Write uint8 (H,W,3) ``image`` as an 8-bit RGB PNG, atomically (temp file in the same directory,
-    then os.replace: a reader never sees half a file)."""
+    """Write uint8 (H,W,3) ``image`` as an 8-bit RGB PNG, atomically (``files.write_bytes``: a reader
+    never sees half a file)."""
     img = np.asarray(image)
     if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3 or 0 in img.shape:
         raise ValueError(f"image: expected uint8 of shape (H, W, 3), got {img.dtype} {img.shape}")
@@ -300,19 +300,7 @@ def write_png(path, image):
     rows = np.concatenate([np.zeros((h, 1), np.uint8), img.reshape(h, w * 3)], axis=1)  # filter byte 0
     data = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
             + chunk(b"IDAT", zlib.compress(rows.tobytes(), 6)) + chunk(b"IEND", b""))
-    path = os.fspath(path)
-    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(path)), prefix="." + os.path.basename(path),
-                               suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            os.fchmod(f.fileno(), 0o644)  # mkstemp makes it 0600; an image is for others to look at
-            os.fsync(f.fileno())  # on disk before the rename, so a crash cannot leave an empty target
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_bytes(path, data)
 
 
 def _stage_walls(path, frame):

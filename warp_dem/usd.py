@@ -16,13 +16,13 @@ import argparse
 import glob
 import os
 import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
 from pxr import Gf, Sdf, Tf, Usd, UsdGeom, Vt
 
 from . import checks
+from .files import _as_path, atomic_path, writable_dir, writable_file  # noqa: F401 (re-exported)
 
 SUFFIXES = (".usdc", ".usda")
 PROTOTYPE_NAME = "Sphere"
@@ -33,63 +33,6 @@ MARKER_CENTER, MARKER_RADIUS = (0.85, 0.0, 0.0), 0.3
 _REACH = MARKER_CENTER[0] + MARKER_RADIUS  # prototype bounding radius (marker pokes out)
 
 
-# Output paths, checked before a run starts (here, for UsdWriter, record and the command line alike),
-# so that a bad path fails in a second rather than after the simulation.
-
-def _as_path(name, value) -> Path:
-    if not isinstance(value, (str, os.PathLike)):
-        raise TypeError(f"{name}={value!r} must be a file path (str or os.PathLike), not {type(value).__name__}")
-    return Path(value)
-
-
-def _probe_writable(name, value, directory: Path) -> None:
-    """Create and delete a file in ``directory``: permission bits alone would say yes to root, and
-    nothing but trying tells a read-only mount or a pseudo-filesystem such as /proc."""
-    try:
-        fd, probe = tempfile.mkstemp(dir=directory, prefix=".warp-dem-write-test-")
-    except OSError as e:
-        raise PermissionError(f"{name}={os.fspath(value)!r}: cannot create files in directory "
-                              f"{os.fspath(directory)!r} ({e.strerror or e})") from None
-    os.close(fd)
-    os.unlink(probe)
-
-
-def _check_parent(name, value, p: Path) -> None:
-    parent = p.absolute().parent
-    if not parent.exists():
-        raise FileNotFoundError(f"{name}={os.fspath(value)!r}: directory {os.fspath(parent)!r} does not exist")
-    if not parent.is_dir():
-        raise NotADirectoryError(f"{name}={os.fspath(value)!r}: {os.fspath(parent)!r} is not a directory")
-    _probe_writable(name, value, parent)
-
-
-def writable_file(name, value, suffixes=None) -> Path:
-    """``value`` as a Path that a file can be written to: ending in one of ``suffixes`` (if given), not a
-    directory, in an existing, writable directory. TypeError for a non-path, ValueError for a wrong
-    suffix, OSError (FileNotFoundError, NotADirectoryError, ...) for the file system saying no."""
-    p = _as_path(name, value)
-    if suffixes and p.suffix not in suffixes:
-        raise ValueError(f"{name}={os.fspath(value)!r} must end in {' or '.join(suffixes)}")
-    if p.is_dir():
-        raise IsADirectoryError(f"{name}={os.fspath(value)!r} is a directory; allowed: a file name"
-                                + (f" ending in {' or '.join(suffixes)}" if suffixes else ""))
-    _check_parent(name, value, p)
-    return p
-
-
-def writable_dir(name, value) -> Path:
-    """``value`` as a Path of a writable directory: one that exists, or one that can be made in an existing,
-    writable parent (one level only: a typo in a parent should not create a tree)."""
-    p = _as_path(name, value)
-    if p.exists():
-        if not p.is_dir():
-            raise NotADirectoryError(f"{name}={os.fspath(value)!r} exists and is not a directory")
-        _probe_writable(name, value, p)
-    else:
-        _check_parent(name, value, p)
-    return p
-
-
 def _pxr_reason(e) -> str:
     """The messages inside a Tf.ErrorException, without the C++ function, file and line around them."""
     text = str(e)
@@ -97,31 +40,15 @@ def _pxr_reason(e) -> str:
     return "; ".join(reasons) if reasons else " ".join(text.split())
 
 
-def _fsync_dir(directory: Path) -> None:
-    if hasattr(os, "O_DIRECTORY"):  # make a rename durable
-        fd = os.open(directory, os.O_RDONLY | os.O_DIRECTORY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-
-
 def _export(layer, path: Path) -> None:
-    """Write ``layer`` to ``path`` atomically: a temporary beside it, flushed, renamed onto it."""
-    tmp = path.with_name(f".{path.name}.tmp{path.suffix}")
-    try:
+    """Write ``layer`` to ``path`` atomically (``files.atomic_path``); USD's errors as OSError naming the file."""
+    with atomic_path(path) as tmp:
         try:
             ok = layer.Export(str(tmp))  # the suffix picks the format
         except Tf.ErrorException as e:
             raise OSError(f"could not write {str(tmp)!r}: {_pxr_reason(e)}") from None
         if not ok:
             raise OSError(f"could not write {str(tmp)!r}")
-        with open(tmp, "rb") as f:
-            os.fsync(f.fileno())  # data on disk before the rename, or a power cut can leave it empty
-        os.replace(tmp, path)  # atomic on POSIX
-    finally:
-        tmp.unlink(missing_ok=True)
-    _fsync_dir(path.parent)
 
 
 def _define_sphere_prototype(stage, path):
@@ -246,7 +173,7 @@ class UsdWriter:
         # temporary that the next writer for the same target recognises and removes.
         self._tmp = self._path.with_name(f".{self._path.name}.tmp{self._path.suffix}")
         self._clips = self._path.with_name(self._path.name + ".clips")  # the clip layers and their manifest
-        self._clip_starts, self._clip_attrs = [], set()  # first frame of each clip; attribute paths in clips
+        self._clip_starts, self._manifest = [], None  # first frame of each clip; their manifest layer
         self._block, self._block_bytes = [], 0  # frames not on disk yet: (time code, [(attribute, value)])
         first = 0 if continue_after is None else checks.integer("continue_after", continue_after, 0) + 1
         # a resumed run continues the file's clips; into a file that is not there, it starts at its own frame
@@ -285,9 +212,7 @@ class UsdWriter:
         self._saved_frames = first if continue_after is not None else -1  # a new file is written even empty
         self._written = 0  # frames this writer wrote
         if kept:  # a resumed run: the clips so far, as the file listed them
-            manifest = Sdf.Layer.FindOrOpen(str(self._clips / "manifest.usda"))
-            manifest.Reload(force=True)
-            manifest.Traverse("/", lambda p: self._clip_attrs.add(p) if p.IsPropertyPath() else None)
+            self._manifest = Sdf.Layer.OpenAsAnonymous(str(self._clips / "manifest.usda"))  # the disk's, not a cache
             self._clip_starts = kept
             self._author_clips()
 
@@ -462,13 +387,11 @@ class UsdWriter:
                 a.Set(value, t)
         self._clips.mkdir(exist_ok=True)
         _export(layer, self._clips / f"{k:06d}.usdc")
-        if not set(attrs) <= self._clip_attrs:  # the manifest declares every attribute the clips hold
-            self._clip_attrs |= set(attrs)
-            manifest = Usd.ClipsAPI.GenerateClipManifestFromLayers([layer], Sdf.Path("/World"))
-            if k:  # keep those of the earlier clips
-                old = Sdf.Layer.FindOrOpen(str(self._clips / "manifest.usda"))
-                manifest = Usd.ClipsAPI.GenerateClipManifestFromLayers([old, manifest], Sdf.Path("/World"))
-            _export(manifest, self._clips / "manifest.usda")
+        # the manifest declares every attribute the clips hold; rewritten when a clip brings a new one
+        if self._manifest is None or any(not self._manifest.GetAttributeAtPath(a) for a in attrs):
+            layers = [layer] if self._manifest is None else [self._manifest, layer]
+            self._manifest = Usd.ClipsAPI.GenerateClipManifestFromLayers(layers, Sdf.Path("/World"))
+            _export(self._manifest, self._clips / "manifest.usda")
         self._clip_starts.append(self._block[0][0])
         self._block, self._block_bytes = [], 0
 
@@ -546,13 +469,18 @@ def _primvar(pi, name, dtype, n):
     return np.zeros(n, dtype) if value is None else np.asarray(value, dtype)
 
 
-def read_usd(path):
-    """Read a file written by UsdWriter back into numpy arrays (SI units, rad/s, xyzw quaternions)."""
+def _instancer(path):
+    """(stage, its PointInstancer, the positions' time samples) of a file written by UsdWriter."""
     stage = _open_stage(path)
     pi = next((UsdGeom.PointInstancer(p) for p in stage.Traverse() if p.IsA(UsdGeom.PointInstancer)), None)
     if pi is None:
         raise ValueError(f"path={os.fspath(path)!r} holds no PointInstancer")
-    times = pi.GetPositionsAttr().GetTimeSamples()
+    return stage, pi, pi.GetPositionsAttr().GetTimeSamples()
+
+
+def read_usd(path):
+    """Read a file written by UsdWriter back into numpy arrays (SI units, rad/s, xyzw quaternions)."""
+    stage, pi, times = _instancer(path)
     if pi.GetIdsAttr().GetNumTimeSamples():  # particles come and go: per-frame lists
         def frames(attr, dtype, k=None):
             out = [np.asarray(attr.Get(Usd.TimeCode(t)), dtype) for t in times]
@@ -590,11 +518,7 @@ def read_frame(path, frame: int) -> dict:
     """One frame of a file written by UsdWriter (frame < 0 counts from the end), without reading the
     others: {"frames", "frame", "ids", "radii", "materials", "positions", "orientations", "velocities",
     "angular_velocities"} (SI units, rad/s). ValueError naming ``frame`` when it is out of range."""
-    stage = _open_stage(path)
-    pi = next((UsdGeom.PointInstancer(p) for p in stage.Traverse() if p.IsA(UsdGeom.PointInstancer)), None)
-    if pi is None:
-        raise ValueError(f"path={os.fspath(path)!r} holds no PointInstancer")
-    times = pi.GetPositionsAttr().GetTimeSamples()
+    stage, pi, times = _instancer(path)  # stage held: its prims die with it
     f = len(times)
     k = checks.integer("frame", frame)
     k = k + f if k < 0 else k

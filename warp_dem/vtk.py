@@ -6,10 +6,10 @@ dependency, takes ~300 lines (the readers included), and the format (PolyData, C
 Formats" in the VTK docs).
 meshio could not be used anyway: it reads and writes ``.vtu`` but not ``.vtp``.
 
-Every file is written to a temporary beside it, fsync'ed, then renamed onto the target, and ``run.pvd``
+Every file is written to a temporary beside it, fsync'ed, then renamed onto the target (``files``), and ``run.pvd``
 is rewritten the same way after each frame, last, so a killed run leaves a valid ``run.pvd`` that lists
 only complete frames. ParaView: open ``run.pvd``; part 0 is the spheres (glyph them by ``diameter``),
-part 1 the walls (colour by ``wall``: planes 0..P-1, then meshes; run.pvd's comment names them).
+part 1 the walls (colour by ``wall``: the scene's wall ids, given as ``wall_ids``; run.pvd's comment names them).
 """
 
 from __future__ import annotations
@@ -22,9 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .files import write_bytes, writable_dir
+
 _DTYPES = {"Int32": np.dtype("<i4"), "Int64": np.dtype("<i8"), "Float64": np.dtype("<f8")}
 # Our temporaries only: the directory may hold the user's other files, which we never touch.
-_TMP = re.compile(r"\.((particles|walls)_\d{6}\.vtp|run\.pvd|probe)\.tmp")
+_TMP = re.compile(r"\.((particles|walls)_\d{6}\.vtp\.tmp\.vtp|run\.pvd\.tmp\.pvd)")  # files.atomic_path's names
 
 
 def _array(name, value, shape=None, *, integer=False, positive=False):
@@ -99,18 +101,6 @@ def _polydata(points, point_data, cell_data, cells_tag, connectivity, offsets):
     return "".join(out).encode("utf-8")
 
 
-def _write_atomic(path: Path, data: bytes):
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
 def _comment(text):
     # "--" may not appear inside an XML comment, and command lines ("--steps 10") are likely metadata.
     return re.sub(r"-(?=-)", "- ", re.sub(r"[\x00-\x08\x0b\x0c\x0e-\x1f]", "?", text))
@@ -153,20 +143,8 @@ class VtkWriter:
             raise ValueError(f"wall_ids: expected {len(names)} ids (planes, then meshes), got {len(self._ids)}")
         self._comment = {**(metadata or {}), **{f"wall {self._ids[i]}": name for i, name in enumerate(names)}}
 
-        self.directory = d = Path(os.fspath(directory))
-        if not d.exists():
-            try:
-                d.mkdir()  # one level only: a missing parent is more likely a typo than intent
-            except OSError as e:
-                raise OSError(e.errno, f"directory: cannot create {str(d)!r}: {e.strerror}"
-                              + (" (its parent does not exist)" if not d.parent.exists() else "")) from e
-        if not d.is_dir():
-            raise OSError(f"directory: {str(d)!r} exists and is not a directory; expected a writable directory")
-        try:
-            (d / ".probe.tmp").write_bytes(b"")
-            (d / ".probe.tmp").unlink()
-        except OSError as e:
-            raise OSError(e.errno, f"directory: {str(d)!r} is not writable: {e.strerror}") from e
+        self.directory = d = writable_dir("directory", directory)  # one level only: a missing parent is a typo
+        d.mkdir(exist_ok=True)
         for f in d.iterdir():  # a killed earlier writer's temporaries
             if _TMP.fullmatch(f.name):
                 f.unlink(missing_ok=True)
@@ -230,14 +208,14 @@ class VtkWriter:
         k, name = self._frames, f"particles_{self._frames:06d}.vtp"
         point_data = {"id": (ids, "Int64"), "radius": (rad, "Float64"), "diameter": (2.0 * rad, "Float64"),
                       "velocity": (vel, "Float64"), "angular_velocity": (ang, "Float64"), "material": (mat, "Int32")}
-        _write_atomic(self.directory / name, _polydata(pos, point_data, {}, "Verts", np.arange(n), np.arange(1, n + 1)))
+        write_bytes(self.directory / name, _polydata(pos, point_data, {}, "Verts", np.arange(n), np.arange(1, n + 1)))
         entries = [(t, 0, name)]
         if n_walls:
             # Unchanged walls are not rewritten: a static scene costs one walls file, not one per frame.
             key = (enabled, None if poses is None else b"".join(np.concatenate(p).tobytes() for p in poses))
             if key != self._walls_key:
                 self._walls_file = f"walls_{k:06d}.vtp"
-                _write_atomic(self.directory / self._walls_file, self._walls(enabled, poses))
+                write_bytes(self.directory / self._walls_file, self._walls(enabled, poses))
                 self._walls_key = key
             entries.append((t, 1, self._walls_file))
         self._write_pvd(self._entries + entries)
@@ -270,7 +248,7 @@ class VtkWriter:
                    "  <Collection>\n")
         out += [f'    <DataSet timestep="{t!r}" part="{p}" file="{f}"/>\n' for t, p, f in entries]
         out.append("  </Collection>\n</VTKFile>\n")
-        _write_atomic(self.directory / "run.pvd", "".join(out).encode("utf-8"))
+        write_bytes(self.directory / "run.pvd", "".join(out).encode("utf-8"))
 
     def flush(self):
         """Nothing to do: every frame is on disk when write_frame returns."""
