@@ -61,13 +61,11 @@ def _scene_run(args) -> int:
 
     started = time.perf_counter()
     command = " ".join(["warp-dem"] + [a if " " not in a else repr(a) for a in (args.argv or [])])
-    try:
-        p = plan(args.scene, out=args.out, vtk=args.vtk, fps=args.fps, duration=args.duration,
-                 checkpoint_every=args.checkpoint_every, resume=args.resume, preview=args.preview, device=args.device,
-                 command=command)
-    except (ValueError, TypeError, OSError) as e:  # the scene file or an output path: before any kernel compiles
-        print(f"warp-dem run: error: {e}", file=sys.stderr)
-        return 2
+    # the scene file and every output path are checked here, before any kernel compiles (a bad one: the
+    # one-line error and exit 2 of main's handler)
+    p = plan(args.scene, out=args.out, vtk=args.vtk, fps=args.fps, duration=args.duration,
+             checkpoint_every=args.checkpoint_every, resume=args.resume, preview=args.preview, device=args.device,
+             command=command)
     s = execute(p, progress=not args.quiet)
     s["seconds"] = _since_start(started)
     print("run: " + summary_line(s))
@@ -88,11 +86,7 @@ def _preview(args) -> int:
 
     camera = {k: v for k, v in (("eye", args.eye), ("target", args.target), ("up", args.up), ("fov", args.fov))
               if v is not None}
-    try:
-        r = preview_usd(args.file, args.frame, args.out, width=args.width, height=args.height, camera=camera or None)
-    except (ValueError, TypeError, OSError) as e:
-        print(f"warp-dem preview: error: {e}", file=sys.stderr)
-        return 2
+    r = preview_usd(args.file, args.frame, args.out, width=args.width, height=args.height, camera=camera or None)
     print(f"preview: frame {r['frame']} ({r['spheres']} spheres) rendered in {r['seconds']:.2f} s -> {r['path']}")
     return 0
 
@@ -120,9 +114,12 @@ def _validate(args) -> int:
                        + [f"{f} {p}" for f, p in (("--tangential", args.tangential), ("--report", args.report),
                                                  ("--json", args.json)) if p])
     progress = None if args.quiet else (lambda text: print(f"  {text}", file=sys.stderr, flush=True))
-    from .options import default_device, device_default
+    import contextlib
 
-    with tangential_default(args.tangential), device_default(args.device or default_device()):
+    from .options import device_default
+
+    on_device = device_default(args.device) if args.device else contextlib.nullcontext()  # else $WARP_DEM_DEVICE
+    with tangential_default(args.tangential), on_device:
         result = suite.run_suite(quick=args.quick, with_float32=not args.no_float32, progress=progress,
                                  command=command)
     print(suite.format_table(result["rows"]))

@@ -47,6 +47,17 @@ def _walls(sim: Simulation) -> dict:
     return {"wall_poses": list(zip(q, t)), "walls_enabled": w.enabled_np.copy()}
 
 
+def extent(scene) -> tuple[np.ndarray, np.ndarray]:
+    """The box [m] the walls are drawn to cover: the spheres, the inlets' boxes (where spheres will be)
+    and the meshes; the unit box for a scene with none of them."""
+    lo, hi = scene.bounds() if scene.num_spheres else (np.full(3, np.inf), np.full(3, -np.inf))
+    for inlet in scene.inlets:
+        lo, hi = np.minimum(lo, inlet.lower), np.maximum(hi, inlet.upper)
+    for mesh in scene.meshes:
+        lo, hi = np.minimum(lo, mesh.vertices.min(0)), np.maximum(hi, mesh.vertices.max(0))
+    return (lo, hi) if np.isfinite(lo).all() else (np.zeros(3), np.ones(3))
+
+
 def frame_plan(dt: float, duration: float, fps: float) -> tuple[int, int]:
     """(steps per frame, frames after the first) for a recording of ``duration`` s at about ``fps``.
 
@@ -113,11 +124,7 @@ def record(sim: Simulation, path, duration: float, fps: float = 60.0, progress: 
     scene = sim.scene
     planes = [(p.point, p.normal) for p in scene.planes]
     varying = _varying(sim)
-    lo, hi = scene.bounds() if scene.num_spheres else (np.full(3, np.inf), np.full(3, -np.inf))
-    for inlet in scene.inlets:  # the walls are drawn to cover where the spheres will be
-        lo, hi = np.minimum(lo, inlet.lower), np.maximum(hi, inlet.upper)
-    for mesh in scene.meshes:
-        lo, hi = np.minimum(lo, mesh.vertices.min(0)), np.maximum(hi, mesh.vertices.max(0))
+    lo, hi = extent(scene)
     meshes = [(mesh.vertices, mesh.triangles) for mesh in scene.meshes]
     steps0, time0, wall = sim.steps, sim.time, 0.0
     bar = _Progress(frames) if progress else None

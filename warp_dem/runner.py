@@ -17,10 +17,9 @@ import signal
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 
 from . import __version__, checks as ck
 from .usd import SUFFIXES, writable_dir, writable_file
@@ -50,7 +49,6 @@ class Plan:
     resume: Path | None
     device: str | None
     command: str = ""
-    notes: list = field(default_factory=list)
 
 
 def plan(scene_path, out=None, vtk=None, fps=None, duration=None, checkpoint_every=None, resume=None,
@@ -111,69 +109,45 @@ class _Hold:
         return False
 
 
-def _poses(sim):
-    """(rotation (x,y,z,w), translation) of every wall (planes, then meshes) and whether each is on."""
-    w = sim.walls
-    q, t = w.rotation.numpy().astype(np.float64), w.translation.numpy().astype(np.float64)
-    return list(zip(q, t)), w.enabled_np.copy()
-
-
-def _rotate(q, v):
-    from .physics.wall_motion import quat_rotate_np
-
-    return quat_rotate_np(q, v)
-
-
-def _bounds(scene):
-    lo, hi = scene.bounds() if scene.num_spheres else (np.full(3, np.inf), np.full(3, -np.inf))
-    for inlet in scene.inlets:
-        lo, hi = np.minimum(lo, inlet.lower), np.maximum(hi, inlet.upper)
-    for mesh in scene.meshes:
-        lo, hi = np.minimum(lo, mesh.vertices.min(0)), np.maximum(hi, mesh.vertices.max(0))
-    if not np.isfinite(lo).all():
-        lo, hi = np.zeros(3), np.ones(3)
-    return lo, hi
-
-
 class _Outputs:
     """The USD and VTK writers of one run, fed the same frames."""
 
     def __init__(self, p: Plan, sim, interval: float, first_frame: int | None, metadata: dict):
-        from .record import _varying
+        from .record import _varying, extent
         from .usd import UsdWriter
 
         scene = sim.scene
         self.sim, self.varying = sim, _varying(sim)
         planes = [(pl.point, pl.normal) for pl in scene.planes]
         meshes = [(m.vertices, m.triangles) for m in scene.meshes]
-        self.walls = bool(sim.model.num_walls)
         self.usd = self.vtk = None
         cont = None if first_frame is None else first_frame - 1
         if p.usd:
             self.usd = UsdWriter(p.usd, None if self.varying else sim.get("radii"), planes=planes, fps=1.0 / interval,
-                                 bounds=_bounds(scene), materials=None if self.varying else sim.get("material"),
+                                 bounds=extent(scene), materials=None if self.varying else sim.get("material"),
                                  meshes=meshes, metadata=metadata, continue_after=cont)
         if p.vtk:
             from .vtk import VtkWriter
 
             internal = [(0 if kind == "plane" else 1, i, wall_id) for wall_id, (kind, i) in enumerate(scene.wall_order)]
             self.vtk = VtkWriter(p.vtk, meshes=[(m.name, m.vertices, m.triangles) for m in scene.meshes],
-                                 planes=planes, bounds=_bounds(scene), metadata=metadata, continue_after=cont,
+                                 planes=planes, bounds=extent(scene), metadata=metadata, continue_after=cont,
                                  wall_ids=[wall_id for _, _, wall_id in sorted(internal)])
         self.frames = 0
 
     def write(self):
+        from .record import _frame, _walls
+
         sim = self.sim
-        x, q, v, w = (sim.get(n) for n in ("positions", "orientations", "velocities", "angular_velocities"))
-        ids, r, m = sim.ids(), sim.get("radii"), sim.get("material")
-        poses, on = _poses(sim) if self.walls else (None, None)
+        x, q, v, w, ids, r, m = _frame(sim, True)
+        walls = _walls(sim)  # {"wall_poses", "walls_enabled"}, planes then meshes; {} without walls
         if self.usd:
             who = dict(ids=ids, radii=r, materials=m) if self.varying else {}
-            self.usd.write_frame(x, q, v, w, wall_poses=poses, walls_enabled=on, **who)
+            self.usd.write_frame(x, q, v, w, **walls, **who)
         if self.vtk:
-            npl = sim.model.num_planes
-            self.vtk.write_frame(sim.time, ids, x, r, v, w, m, mesh_poses=None if poses is None else poses[npl:],
-                                 walls_enabled=on)
+            poses = walls.get("wall_poses")
+            self.vtk.write_frame(sim.time, ids, x, r, v, w, m, walls_enabled=walls.get("walls_enabled"),
+                                 mesh_poses=None if poses is None else poses[sim.model.num_planes:])
         self.frames += 1
 
     def save(self):
@@ -190,33 +164,34 @@ class _Outputs:
 
 def _preview(sim, path: Path) -> float:
     """Render the spheres and walls as they are now to ``path`` (PNG); returns the seconds it took."""
+    from .physics.wall_motion import quat_rotate_np as rotate
     from .preview import render, write_png
+    from .record import _walls
 
     t0 = time.perf_counter()
-    poses, on = _poses(sim) if sim.model.num_walls else ([], [])
+    walls = _walls(sim)
+    poses, on = walls.get("wall_poses", []), walls.get("walls_enabled", [])
     npl = sim.model.num_planes
-    planes = [(_rotate(poses[k][0], pl.point) + poses[k][1], _rotate(poses[k][0], pl.normal))
+    planes = [(rotate(poses[k][0], pl.point) + poses[k][1], rotate(poses[k][0], pl.normal))
               for k, pl in enumerate(sim.scene.planes) if on[k]]
-    meshes = [(_rotate(poses[npl + k][0], m.vertices) + poses[npl + k][1], m.triangles)
+    meshes = [(rotate(poses[npl + k][0], m.vertices) + poses[npl + k][1], m.triangles)
               for k, m in enumerate(sim.scene.meshes) if on[npl + k]]
     image = render(sim.get("positions"), sim.get("radii"), sim.get("orientations"), meshes=meshes, planes=planes)
     write_png(path, image)
     return time.perf_counter() - t0
 
 
-def execute(p: Plan, progress: bool = True, log=None) -> dict:
+def execute(p: Plan, progress: bool = True) -> dict:
     """Run the plan; returns a summary. RunInterrupted after a clean stop (outputs valid, checkpoint
     written); a SimulationError (blow-up) after closing the outputs (the frames so far are kept)."""
     from .options import Options
     from .record import _Progress, frame_plan
     from .simulation import Simulation
 
-    log = log or (lambda text: print(text, file=sys.stderr, flush=True))
     started = time.perf_counter()
     s = p.scene.settings
-    if not progress:
-        log = lambda text: None  # noqa: E731
-    log("run: building the simulation (compiling kernels on the first run only)...")
+    if progress:
+        print("run: building the simulation (compiling kernels on the first run only)...", file=sys.stderr, flush=True)
     if p.resume is not None:
         sim = Simulation.load(p.resume, device=p.device)
     else:
