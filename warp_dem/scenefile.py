@@ -48,7 +48,7 @@ from . import checks as ck
 from .distributions import Radii
 from .materials import Material
 from .options import Options
-from .walls import Motion, check_mesh, load_mesh
+from .walls import Motion, load_mesh
 
 
 class SceneFileError(ValueError):
@@ -77,9 +77,6 @@ class RunSettings:
     checkpoint_every: float | None = None  # s of simulated time
     events: list = field(default_factory=list)  # Event, by time
     output: dict = field(default_factory=dict)  # usd, vtk, preview, checkpoint: paths
-
-    def options(self) -> Options:
-        return Options(**self.simulation)
 
 
 TOP = ("gravity", "materials", "spheres", "walls", "inlets", "outlets", "domain", "simulation", "run", "output")
@@ -240,17 +237,9 @@ def _add_wall(r: _Reader, scene, where: str, d: dict, materials: dict):
                       surface_velocity=d.get("surface_velocity"))
     if kind == "mesh":
         r.table(where, d, common + ("file", "scale", "transform", "prim_path"), required=("file",))
-        p = r.file(where, d["file"])
-        if p.suffix == ".npz":  # exact: what to_toml writes
-            with np.load(p) as z:
-                v, t = z["vertices"] * r.call(where, ck.real, "scale", d.get("scale", 1.0), 0.0, lo_open=True), \
-                    z["triangles"]
-            if "transform" in d:
-                m = r.call(where, ck.real_array, "transform", d["transform"], (4, 4))
-                v = v @ m[:3, :3].T + m[:3, 3]
-        else:  # scale, then the 4x4 transform (acting on column vectors), as load_mesh does
-            v, t = r.call(where, load_mesh, p, scale=d.get("scale", 1.0), transform=d.get("transform"),
-                          prim_path=d.get("prim_path"))
+        # scale, then the 4x4 transform (acting on column vectors); .npz is what to_toml writes
+        v, t = r.call(where, load_mesh, r.file(where, d["file"]), scale=d.get("scale", 1.0),
+                      transform=d.get("transform"), prim_path=d.get("prim_path"))
         return r.call(where, scene.add_mesh, v, t, material=_material(r, where, d.get("material"), materials, True),
                       motion=_motion(r, f"{where}.motion", d.get("motion")),
                       surface_velocity=d.get("surface_velocity"), name=d.get("name"))
@@ -298,7 +287,8 @@ def from_toml(path):
     r.table("top level", doc, TOP)
     scene = r.call("gravity", Scene, gravity=doc.get("gravity", (0.0, 0.0, -9.81)))
     materials = {}
-    for name, m in r.table("materials", doc.get("materials", {}), tuple(doc.get("materials", {}))).items():
+    tables = doc.get("materials", {})
+    for name, m in r.table("materials", tables, tuple(tables)).items():  # any names; each a Material's fields
         materials[name] = r.call(f"materials.{name}", Material, **r.table(f"materials.{name}", m, MATERIAL_KEYS))
         scene._material_id(materials[name])  # numbered in the file's order: the material index of the outputs
     walls = {}

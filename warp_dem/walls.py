@@ -137,7 +137,8 @@ def smooth_groups(vertices: np.ndarray, triangles: np.ndarray, angle_deg: float 
 def load_mesh(path, scale: float = 1.0, transform=None, prim_path: str | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(vertices (V,3) [m], triangles (T,3)) from ``path``: ``.stl`` (ASCII or binary) and ``.obj`` via
     trimesh (the ``mesh`` extra), ``.usd/.usda/.usdc`` via usd-core (every ``UsdGeom.Mesh`` prim, or the
-    one at ``prim_path``, fan-triangulated, in world coordinates). Vertices are multiplied by ``scale``,
+    one at ``prim_path``, fan-triangulated, in world coordinates), ``.npz`` with arrays ``vertices`` and
+    ``triangles`` (exact; what ``Scene.to_toml`` writes). Vertices are multiplied by ``scale``,
     then mapped by ``transform`` (a 4x4 matrix acting on column vectors), then welded; degenerate
     triangles are dropped with a count. Errors name the file and the problem."""
     p = Path(os.fspath(path))
@@ -150,14 +151,24 @@ def load_mesh(path, scale: float = 1.0, transform=None, prim_path: str | None = 
         v, t = _read_trimesh(p, name)
     elif suffix in (".usd", ".usda", ".usdc"):
         v, t = _read_usd_meshes(p, name, prim_path)
+    elif suffix == ".npz":  # exact float64: what Scene.to_toml writes
+        v, t = _read_npz(p, name)
     else:
         raise ValueError(f"load_mesh: path={name!r}: unknown mesh format {suffix!r}; allowed: .stl, .obj, .usd, "
-                         ".usda, .usdc")
+                         ".usda, .usdc, .npz")
     v = v * s
     if transform is not None:
         m = ck.real_array("load_mesh: transform", transform, (4, 4))
         v = v @ m[:3, :3].T + m[:3, 3]
     return check_mesh(f"load_mesh: {name!r}", v, t)
+
+
+def _read_npz(p: Path, name: str):
+    try:
+        with np.load(p) as z:
+            return z["vertices"], z["triangles"]
+    except (OSError, ValueError, KeyError) as e:
+        raise ValueError(f"load_mesh: path={name!r}: not an .npz with arrays 'vertices' and 'triangles' ({e})") from None
 
 
 def _read_trimesh(p: Path, name: str):
