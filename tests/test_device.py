@@ -28,14 +28,40 @@ def test_the_environment_variable_sets_the_default_device():
     assert r.returncode != 0 and "WARP_DEM_DEVICE='tpu:3' is not a device on this machine; available: cpu" in r.stderr
 
 
-def test_device_default_moves_simulations_that_name_none():
-    assert wd.Options().device == default_device()
-    with device_default("cpu"):
-        assert wd.Options().device == "cpu"
+def test_device_default_moves_simulations_that_name_none(monkeypatch):
+    """With a default this machine lacks (as WARP_DEM_DEVICE=cuda:0 would be here), a simulation that names
+    no device fails on it; inside device_default("cpu") it gets the CPU; one that names a device keeps it."""
+    from warp_dem import options
+
+    monkeypatch.setitem(options._DEFAULTS, "device", "cuda:99")
+    assert default_device() == "cuda:99"
     with pytest.raises(ValueError, match="device='cuda:99' is not a device on this machine"):
-        with device_default("cuda:99"):
-            pass
+        wd.Options()
+    with device_default("cpu"):
+        assert wd.Options().device == "cpu" and default_device() == "cpu"
+    assert default_device() == "cuda:99"  # restored
     assert wd.Options(device="cpu").device == "cpu"
+    with pytest.raises(ValueError, match="device='cuda:98' is not a device on this machine"):
+        with device_default("cuda:98"):
+            pass
+
+
+def test_validate_runs_its_cases_on_the_device_it_is_given(monkeypatch, capsys):
+    from warp_dem import options
+    from warp_dem.validation import suite
+
+    class Seen(Exception):
+        pass
+
+    def run_suite(**kwargs):
+        raise Seen(default_device())
+
+    monkeypatch.setattr(suite, "run_suite", run_suite)
+    monkeypatch.setitem(options._DEFAULTS, "device", "cuda:99")  # what the cases would get without --device
+    with pytest.raises(Seen, match="^cpu$"):
+        main(["validate", "--quick", "--device", "cpu"])
+    with pytest.raises(Seen, match="^cuda:99$"):  # no --device: the default ($WARP_DEM_DEVICE) stands
+        main(["validate", "--quick"])
 
 
 def test_validate_and_bench_check_their_device(capsys):

@@ -2,7 +2,6 @@
 error names the file, the table and key, the value and what is allowed."""
 
 import dataclasses
-import math
 from pathlib import Path
 
 import numpy as np
@@ -170,4 +169,3 @@ def test_a_mesh_file_scaled_and_transformed(tmp_path):
 def test_a_missing_scene_file(tmp_path):
     with pytest.raises(FileNotFoundError, match="no such file"):
         wd.Scene.from_toml(tmp_path / "none.toml")
-    assert math.isfinite(0.0)
