@@ -19,11 +19,12 @@ from . import diagnostics as dg
 from . import population as pop
 from .contacts import Contacts, spatial_order
 from .inlets import with_inlet_spheres
-from .integrate import make_integrate_kernel
+from .integrate import make_integrate_inputs, make_integrate_kernel
 from .model import Model, check_precision, sphere_mass_inertia
 from .options import Options
-from .physics.forces import make_force_kernel
-from .physics.wall_contacts import make_wall_pass_kernel
+from .physics.forces import make_force_kernel, make_pair_inputs
+from .physics.wall_contacts import make_wall_inputs, make_wall_pass_kernel
+from .threads import pack
 from .physics.wall_motion import WallState
 from .scene import Scene
 from .state import State
@@ -206,12 +207,12 @@ class Simulation:
         half_skin_sq = s((0.5 * self.skin) ** 2)
 
         def integrate_args(kick, drift):
-            return [m.particle_inv_mass, m.particle_inv_inertia, wl.gravity, wl.speed, wl.rotation, wl.translation,
+            return pack(make_integrate_inputs(s), [m.particle_inv_mass, m.particle_inv_inertia, wl.gravity, wl.speed, wl.rotation, wl.translation,
                     m.num_planes, c.position_in_mesh, s(kick), s(drift), half_skin_sq,
                     s(0.5 * self.dt), c.position_at_build, st.forces, st.torques, st.positions, st.velocities,
                     st.angular_velocities, st.orientations, st.velocities_predicted,
                     st.angular_velocities_predicted, *self._domain, *self._outlets, wl.force, wl.torque, m.num_walls,
-                    self.status]
+                    self.status])
 
         # velocity Verlet: kick dt/2, drift, forces, kick dt/2 (consecutive half kicks fused); symplectic
         # Euler: kick dt with the forces of the previous positions, then drift (no closing kick)
@@ -219,12 +220,14 @@ class Simulation:
         # the step's launches, with their arguments packed once (wp.Launch): packing 20 to 45 arguments
         # at every call cost the CPU 25 to 50 us a launch, 3 to 5 % of a step at 10,000 spheres
         opening, closing = (self.dt, 0.0) if euler else (0.5 * self.dt, 0.5 * self.dt)
-        self._integrate_open = self._recorded(self._integrate, integrate_args(opening, self.dt))
-        self._integrate_mid = self._recorded(self._integrate, integrate_args(self.dt, self.dt))
-        self._integrate_close = self._recorded(self._integrate, integrate_args(closing, 0.0))
-        self._force_cmds = [self._recorded(self._forces, self._force_args)]
+        self._kicks = [integrate_args(opening, self.dt), integrate_args(self.dt, self.dt), integrate_args(closing, 0.0)]
+        self._pair_inputs = pack(make_pair_inputs(f), self._force_args)
+        self._wall_inputs = pack(make_wall_inputs(f), self._wall_args) if self._wall_pass is not None else None
+        self._integrate_open, self._integrate_mid, self._integrate_close = (
+            self._recorded(self._integrate, [k]) for k in self._kicks)
+        self._force_cmds = [self._recorded(self._forces, [self._pair_inputs])]
         if self._wall_pass is not None:
-            self._force_cmds.append(self._recorded(self._wall_pass, self._wall_args))
+            self._force_cmds.append(self._recorded(self._wall_pass, [self._wall_inputs]))
         if predicted:  # at t = 0 the dashpots see the initial velocities
             wp.copy(st.velocities_predicted, st.velocities)
             wp.copy(st.angular_velocities_predicted, st.angular_velocities)

@@ -14,6 +14,7 @@ from ..model import Features
 from .constants import contact_geometry_struct
 from .hertz_mindlin import make_contact_law
 from .rolling import make_rolling_law
+from ..threads import make_span
 
 
 @functools.cache
@@ -38,9 +39,65 @@ def make_particle_motion(vec3, predicted: bool = False):
 
 
 @functools.cache
-def make_force_kernel(features: Features, predicted: bool = False):
-    """``predicted``: the dashpots see the predicted full-step velocities ("verlet_predicted")."""
+def make_pair_inputs(features: Features):
+    """The arrays and constants the pair pass reads and writes (a struct)."""
     scalar, vec3, pvec = features.scalar, features.vec3, features.pair_constants
+
+    @wp.struct
+    class PairInputs:
+        particle_radius: wp.array(dtype=scalar)  # (N,) m
+        particle_mass: wp.array(dtype=scalar)  # (N,) kg
+        particle_material: wp.array(dtype=wp.int32)  # (N,)
+        pair_constants: wp.array(dtype=pvec)  # (M*M,) PairConstants of each pair of materials
+        num_materials: int
+        v_ref: scalar  # m/s, reference speed of the viscous damping form
+        dt: scalar  # s
+        max_overlap: scalar  # allowed overlap / smaller radius before the run is stopped
+        positions: wp.array(dtype=vec3)  # (N,) m
+        velocities: wp.array(dtype=vec3)  # (N,) m/s
+        angular_velocities: wp.array(dtype=vec3)  # (N,) rad/s
+        velocities_predicted: wp.array(dtype=vec3)  # (N,) m/s, seen by the dashpots ("verlet_predicted")
+        angular_velocities_predicted: wp.array(dtype=vec3)  # (N,) rad/s
+        neighbor_count: wp.array(dtype=wp.int32)  # (N,)
+        neighbor_partner: wp.array(dtype=wp.int32)  # (N*K,)
+        capacity: int  # K
+        contact_history: wp.array(dtype=vec3)  # (N*K,) m, updated in place
+        contact_rolling: wp.array(dtype=vec3)  # (N*K,) N m, rolling springs (length 1 when unused)
+        forces: wp.array(dtype=vec3)  # (N,) N, accumulated
+        torques: wp.array(dtype=vec3)  # (N,) N m, accumulated
+        status: wp.array(dtype=wp.int32)
+
+    return PairInputs
+
+
+@functools.cache
+def make_reaction(vec3, threaded: bool = False):
+    """``react(sums, buffer, span, j, value)``: add a pair's reaction ``value`` to slot j's sum. On one
+    thread (or for a j in this thread's own range) into ``sums``; a j beyond the range belongs to a later
+    thread, so it goes into this thread's reaction buffer, folded in by j's owner (threads.py)."""
+    Span = make_span(vec3)
+
+    @wp.func
+    def react(sums: wp.array(dtype=vec3), buffer: wp.array(dtype=vec3), span: Span, j: int, value: vec3):
+        if wp.static(threaded):
+            if j >= span.end:
+                k = span.thread * span.slots + j
+                buffer[k] = buffer[k] + value
+                return
+        wp.atomic_add(sums, j, value)
+
+    return react
+
+
+@functools.cache
+def make_pair_body(features: Features, predicted: bool = False, threaded: bool = False):
+    """``pair_body(i, io, span)``: the pair law over slot i's half list, i's sums and its partners'
+    reactions. ``predicted``: the dashpots see the predicted full-step velocities ("verlet_predicted");
+    ``threaded``: reactions on slots beyond the thread's range go to its buffer (``make_reaction``)."""
+    scalar, vec3 = features.scalar, features.vec3
+    PairInputs = make_pair_inputs(features)
+    Span = make_span(vec3)
+    react = make_reaction(vec3, threaded)
     friction, single = features.friction, features.single_material
     contact_law = make_contact_law(scalar, friction, features.damping, features.tangential)
     geometry = contact_geometry_struct(scalar)
@@ -49,49 +106,26 @@ def make_force_kernel(features: Features, predicted: bool = False):
     rolling_law = make_rolling_law(scalar, features.rolling or "cdt")
     particle_motion = make_particle_motion(vec3, predicted)
 
-    @wp.kernel(module="unique")
-    def contact_forces(
-        particle_radius: wp.array(dtype=scalar),  # (N,) m
-        particle_mass: wp.array(dtype=scalar),  # (N,) kg
-        particle_material: wp.array(dtype=wp.int32),  # (N,)
-        pair_constants: wp.array(dtype=pvec),  # (M*M,) PairConstants of each pair of materials
-        num_materials: int,
-        v_ref: scalar,  # m/s, reference speed of the viscous damping form
-        dt: scalar,  # s
-        max_overlap: scalar,  # allowed overlap / smaller radius before the run is stopped
-        positions: wp.array(dtype=vec3),  # (N,) m
-        velocities: wp.array(dtype=vec3),  # (N,) m/s
-        angular_velocities: wp.array(dtype=vec3),  # (N,) rad/s
-        velocities_predicted: wp.array(dtype=vec3),  # (N,) m/s, seen by the dashpots ("verlet_predicted")
-        angular_velocities_predicted: wp.array(dtype=vec3),  # (N,) rad/s
-        neighbor_count: wp.array(dtype=wp.int32),  # (N,)
-        neighbor_partner: wp.array(dtype=wp.int32),  # (N*K,)
-        capacity: int,  # K
-        contact_history: wp.array(dtype=vec3),  # (N*K,) m, updated in place
-        contact_rolling: wp.array(dtype=vec3),  # (N*K,) N m, rolling springs (length 1 when unused)
-        forces: wp.array(dtype=vec3),  # (N,) N, accumulated
-        torques: wp.array(dtype=vec3),  # (N,) N m, accumulated
-        status: wp.array(dtype=wp.int32),
-    ):
-        i = wp.tid()
-        if i >= status[dg.ACTIVE]:  # an inactive slot (capacity not in use): no particle, no pairs
+    @wp.func
+    def pair_body(i: int, io: PairInputs, span: Span):
+        if i >= io.status[dg.ACTIVE]:  # an inactive slot (capacity not in use): no particle, no pairs
             return
         zero = scalar(0.0)
         xi_zero = vec3(zero, zero, zero)
-        x = positions[i]
-        v, w, v_d, w_d = particle_motion(i, velocities, angular_velocities, velocities_predicted,
-                                         angular_velocities_predicted)
-        ri = particle_radius[i]
-        mi = particle_mass[i]
-        row = particle_material[i] * num_materials
-        c = pair_constants[0]  # the only row of a one-material scene
+        x = io.positions[i]
+        v, w, v_d, w_d = particle_motion(i, io.velocities, io.angular_velocities, io.velocities_predicted,
+                                         io.angular_velocities_predicted)
+        ri = io.particle_radius[i]
+        mi = io.particle_mass[i]
+        row = io.particle_material[i] * io.num_materials
+        c = io.pair_constants[0]  # the only row of a one-material scene
         f_i = vec3(zero, zero, zero)
         t_i = vec3(zero, zero, zero)
-        base = i * capacity
-        for k in range(wp.min(neighbor_count[i], capacity)):
-            j = neighbor_partner[base + k]
-            d = positions[j] - x
-            rj = particle_radius[j]
+        base = i * io.capacity
+        for k in range(wp.min(io.neighbor_count[i], io.capacity)):
+            j = io.neighbor_partner[base + k]
+            d = io.positions[j] - x
+            rj = io.particle_radius[j]
             reach = ri + rj
             dist_sq = wp.length_sq(d)
             if dist_sq >= reach * reach or dist_sq <= zero:
@@ -99,38 +133,38 @@ def make_force_kernel(features: Features, predicted: bool = False):
                 # Coincident centres (no normal to push along) are rejected when the simulation is built;
                 # later, a pair can only get there through a deep overlap or a tunnelling step, both stops
                 if wp.static(friction):
-                    if wp.length_sq(contact_history[base + k]) > zero:
-                        contact_history[base + k] = xi_zero
+                    if wp.length_sq(io.contact_history[base + k]) > zero:
+                        io.contact_history[base + k] = xi_zero
                 if wp.static(spring):
-                    if wp.length_sq(contact_rolling[base + k]) > zero:
-                        contact_rolling[base + k] = xi_zero
+                    if wp.length_sq(io.contact_rolling[base + k]) > zero:
+                        io.contact_rolling[base + k] = xi_zero
                 continue
             dist = wp.sqrt(dist_sq)
             overlap = reach - dist
             n = d / dist
-            if overlap > max_overlap * wp.min(ri, rj):
-                wp.atomic_max(status, dg.OVERLAP_PARTICLE, i + 1)
-                wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
-            mj = particle_mass[j]
+            if overlap > io.max_overlap * wp.min(ri, rj):
+                wp.atomic_max(io.status, dg.OVERLAP_PARTICLE, i + 1)
+                wp.atomic_min(io.status, dg.ERROR_STEP, io.status[dg.STEP])
+            mj = io.particle_mass[j]
             if wp.static(not single):
-                c = pair_constants[row + particle_material[j]]
-            v_c = v - velocities[j]
+                c = io.pair_constants[row + io.particle_material[j]]
+            v_c = v - io.velocities[j]
             # lever arms to the contact point, mid-way through the overlap (as LAMMPS and YADE): the
             # contact velocity of two spheres turning rigidly together is then exactly zero, and the
             # contact torques conserve angular momentum exactly
             arm_i = ri - scalar(0.5) * overlap
             arm_j = rj - scalar(0.5) * overlap
-            w_j = angular_velocities[j]
+            w_j = io.angular_velocities[j]
             if wp.static(friction):
                 v_c = v_c + wp.cross(arm_i * w + arm_j * w_j, n)
             v_cd = v_c
             if wp.static(predicted):
-                v_cd = v_d - velocities_predicted[j]
+                v_cd = v_d - io.velocities_predicted[j]
                 if wp.static(friction):
-                    v_cd = v_cd + wp.cross(arm_i * w_d + arm_j * angular_velocities_predicted[j], n)
+                    v_cd = v_cd + wp.cross(arm_i * w_d + arm_j * io.angular_velocities_predicted[j], n)
             xi_old = xi_zero
             if wp.static(friction):
-                xi_old = contact_history[base + k]
+                xi_old = io.contact_history[base + k]
             g = geometry()
             g.normal = n
             g.overlap = overlap
@@ -140,29 +174,43 @@ def make_force_kernel(features: Features, predicted: bool = False):
             g.m_eff = mi * mj / (mi + mj)
             g.twist = zero
             if wp.static(friction):  # the pair's mean spin about n turns the spring with it
-                g.twist = scalar(0.5) * wp.dot(w + w_j, n) * dt
-            f_n, f_t, xi = contact_law(g, c, xi_old, v_ref, dt)
+                g.twist = scalar(0.5) * wp.dot(w + w_j, n) * io.dt
+            f_n, f_t, xi = contact_law(g, c, xi_old, io.v_ref, io.dt)
             if wp.static(friction):
-                contact_history[base + k] = xi
+                io.contact_history[base + k] = xi
             f = f_t - f_n * n
             f_i = f_i + f
-            wp.atomic_sub(forces, j, f)
+            react(io.forces, span.reaction_force, span, j, -f)
             if wp.static(friction):
                 tn = wp.cross(n, f_t)
                 t_i = t_i + arm_i * tn
-                wp.atomic_add(torques, j, arm_j * tn)
+                react(io.torques, span.reaction_torque, span, j, arm_j * tn)
             if wp.static(rolling):
                 m_old = xi_zero
                 if wp.static(spring):
-                    m_old = contact_rolling[base + k]
+                    m_old = io.contact_rolling[base + k]
                 m_r, m_hist = rolling_law(n, overlap, w - w_j, m_old, ri * rj / (ri + rj), c.shear,
-                                          f_n, c.rolling_friction, dt)
+                                          f_n, c.rolling_friction, io.dt)
                 if wp.static(spring):
-                    contact_rolling[base + k] = m_hist
+                    io.contact_rolling[base + k] = m_hist
                 t_i = t_i + m_r
-                wp.atomic_sub(torques, j, m_r)
-        wp.atomic_add(forces, i, f_i)
+                react(io.torques, span.reaction_torque, span, j, -m_r)
+        wp.atomic_add(io.forces, i, f_i)
         if wp.static(friction or rolling):
-            wp.atomic_add(torques, i, t_i)
+            wp.atomic_add(io.torques, i, t_i)
+
+    return pair_body
+
+
+@functools.cache
+def make_force_kernel(features: Features, predicted: bool = False):
+    """The pair pass over every slot, one thread (``make_pair_body``)."""
+    PairInputs = make_pair_inputs(features)
+    Span = make_span(features.vec3)
+    pair_body = make_pair_body(features, predicted)
+
+    @wp.kernel(module="unique")
+    def contact_forces(io: PairInputs):
+        pair_body(wp.tid(), io, Span())
 
     return contact_forces
