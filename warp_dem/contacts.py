@@ -348,10 +348,7 @@ class Contacts:
         """Rebuild the list at the current positions, in place, carrying the springs over (no allocation)."""
         m = self.model
         s = m.features.scalar
-        self.grid.build(positions, self.cell)
-        cells = [self.cell_width_inv, *self.dims]
-        wp.launch(self._sort_kernel, dim=m.capacity, device=m.device, inputs=[self.grid.id, positions, *cells],
-                  outputs=[self.cell_position, self.cell_particle, self.cell_first, status])
+        self.sort_grid(positions, status)
         wp.launch(self._kernel, dim=m.capacity, device=m.device, inputs=[self.build_inputs(positions, velocities, status)])
         if m.features.meshes:
             wl = self.walls
@@ -360,6 +357,15 @@ class Contacts:
                               s(self.skin), positions, wl.rotation, wl.translation, m.num_planes,
                               self.triangle_capacity],
                       outputs=[self.candidate_count, self.candidate_triangle, self.position_in_mesh, status])
+
+    def sort_grid(self, positions: wp.array, status: wp.array) -> None:
+        """The first half of a rebuild: the hash grid at the current positions, and the points in its
+        cell order (the list build reads those)."""
+        m = self.model
+        self.grid.build(positions, self.cell)
+        wp.launch(self._sort_kernel, dim=m.capacity, device=m.device,
+                  inputs=[self.grid.id, positions, self.cell_width_inv, *self.dims],
+                  outputs=[self.cell_position, self.cell_particle, self.cell_first, status])
 
     def build_inputs(self, positions: wp.array, velocities: wp.array, status: wp.array):
         """The list build's inputs (``make_build_inputs``), packed once for each status word."""

@@ -20,6 +20,19 @@ INTEGRATORS = ("verlet", "euler", "verlet_predicted")
 _DEFAULTS = {"tangential": "incremental", "device": os.environ.get("WARP_DEM_DEVICE", "").strip() or "cpu"}
 
 
+def threads_default() -> int | None:
+    """The CPU threads of a simulation that names none: $WARP_DEM_THREADS (checked), else None (automatic)."""
+    value = os.environ.get("WARP_DEM_THREADS", "").strip()
+    if not value:
+        return None
+    if not value.isdigit() or not 1 <= int(value) <= MAX_THREADS:
+        raise ValueError(f"WARP_DEM_THREADS={value!r} is not a thread count; allowed: an integer 1 to {MAX_THREADS}")
+    return int(value)
+
+
+MAX_THREADS = 256
+
+
 def default_device() -> str:
     """The device of a simulation that names none: ``device_default``'s, else $WARP_DEM_DEVICE, else "cpu"."""
     return _DEFAULTS["device"]
@@ -80,6 +93,11 @@ class Options:
         max_wall_triangles: mesh triangles within reach + skin of one sphere (slots per sphere);
         wall_loads: add up the force and torque on every wall (``sim.wall_loads()``); None: where the scene
         has a mesh or a moving wall (planes at rest cost nothing for it unless asked).
+    threads: CPU threads that step the simulation (threads.py). None: $WARP_DEM_THREADS where set, else
+        every core the process may use, one per ``threads.SLOTS_PER_THREAD`` particle slots at least (a
+        smaller scene gains nothing); one where the scene cannot use more (a CUDA device, a moving or mesh
+        wall, wall loads). An int: that many (an error where the scene cannot use them). Results agree
+        with one thread to round-off, and repeat bitwise for the same count.
     """
 
     dt: float | None = None
@@ -102,6 +120,7 @@ class Options:
     capacity: int | None = None
     max_wall_triangles: int = 32
     wall_loads: bool | None = None
+    threads: int | None = None
 
     def __post_init__(self):
         name = "Simulation: {}".format  # the options are given to Simulation; messages say so
@@ -122,6 +141,8 @@ class Options:
             value = getattr(self, field)
             if value is not None:
                 ck.real(name(field), value, lo, hi, lo_open=lo_open, hi_open=field == "accuracy", allowed=allowed)
+        if self.threads is not None:
+            ck.integer(name("threads"), self.threads, 1, MAX_THREADS)
         for field in ("max_neighbors", "resort_every", "capacity"):
             if getattr(self, field) is not None:
                 ck.integer(name(field), getattr(self, field), 1, allowed=">= 1, or None")

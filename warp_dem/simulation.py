@@ -21,10 +21,11 @@ from .contacts import Contacts, spatial_order
 from .inlets import with_inlet_spheres
 from .integrate import make_integrate_inputs, make_integrate_kernel
 from .model import Model, check_precision, sphere_mass_inertia
-from .options import Options
+from .options import Options, threads_default
 from .physics.forces import make_force_kernel, make_pair_inputs
 from .physics.wall_contacts import make_wall_inputs, make_wall_pass_kernel
-from .threads import pack
+from . import threads as th
+from .threads import ThreadedSteps, pack
 from .physics.wall_motion import WallState
 from .scene import Scene
 from .state import State
@@ -91,6 +92,22 @@ def _check_dt(dt: float, np_scalar, source: str) -> float:
                          f"{np.dtype(np_scalar).name}; check the materials' density and youngs_modulus and the "
                          "radii, or give dt")
     return float(dt)
+
+
+def _threads(threads, features, device, slots: int) -> int:
+    """The CPU threads that step the simulation (``Options.threads``), resolved."""
+    why = th.unsupported(features, device)
+    if threads is not None:
+        if threads > 1 and why:
+            raise ValueError(f"Simulation: threads={threads} cannot be used with {why}; allowed: 1 (or None)")
+        return int(threads)
+    if why:
+        return 1
+    from_env = threads_default()
+    if from_env is not None:
+        return from_env
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(cores, slots // th.SLOTS_PER_THREAD))
 
 
 class Simulation:
@@ -207,12 +224,12 @@ class Simulation:
         half_skin_sq = s((0.5 * self.skin) ** 2)
 
         def integrate_args(kick, drift):
-            return pack(make_integrate_inputs(s), [m.particle_inv_mass, m.particle_inv_inertia, wl.gravity, wl.speed, wl.rotation, wl.translation,
+            return [m.particle_inv_mass, m.particle_inv_inertia, wl.gravity, wl.speed, wl.rotation, wl.translation,
                     m.num_planes, c.position_in_mesh, s(kick), s(drift), half_skin_sq,
                     s(0.5 * self.dt), c.position_at_build, st.forces, st.torques, st.positions, st.velocities,
                     st.angular_velocities, st.orientations, st.velocities_predicted,
                     st.angular_velocities_predicted, *self._domain, *self._outlets, wl.force, wl.torque, m.num_walls,
-                    self.status])
+                    self.status]
 
         # velocity Verlet: kick dt/2, drift, forces, kick dt/2 (consecutive half kicks fused); symplectic
         # Euler: kick dt with the forces of the previous positions, then drift (no closing kick)
@@ -220,7 +237,9 @@ class Simulation:
         # the step's launches, with their arguments packed once (wp.Launch): packing 20 to 45 arguments
         # at every call cost the CPU 25 to 50 us a launch, 3 to 5 % of a step at 10,000 spheres
         opening, closing = (self.dt, 0.0) if euler else (0.5 * self.dt, 0.5 * self.dt)
-        self._kicks = [integrate_args(opening, self.dt), integrate_args(self.dt, self.dt), integrate_args(closing, 0.0)]
+        kicks = {"open": integrate_args(opening, self.dt), "mid": integrate_args(self.dt, self.dt),
+                 "close": integrate_args(closing, 0.0)}
+        self._kicks = [pack(make_integrate_inputs(s), kicks[k]) for k in ("open", "mid", "close")]
         self._pair_inputs = pack(make_pair_inputs(f), self._force_args)
         self._wall_inputs = pack(make_wall_inputs(f), self._wall_args) if self._wall_pass is not None else None
         self._integrate_open, self._integrate_mid, self._integrate_close = (
@@ -248,6 +267,13 @@ class Simulation:
                                            capacity=self.model.capacity,
                                            damping_reference_speed=self.damping_reference_speed)
         self.resort_every, self._sorted_at = o.resort_every, self.rebuilds
+        # several CPU threads (threads.py): the same stages, each thread over its own range of slots
+        self.threads = _threads(o.threads, f, self.device, self.model.capacity)
+        self.options = dataclasses.replace(self.options, threads=self.threads)
+        self._threaded = None
+        if self.threads > 1:
+            self._threaded = ThreadedSteps(self, self.threads, dict(kicks, pair=self._force_args,
+                                                                    wall=self._wall_args if self._wall_pass else None))
         self._graphs = None
         if o.use_graph:
             self._graphs = self._capture()
@@ -334,6 +360,9 @@ class Simulation:
                 self.resort()
 
     def _advance(self, k: int) -> None:
+        if self._threaded is not None:
+            self._threaded.advance(k)
+            return
         g = self._graphs
         if g is None:
             self._substep(self._integrate_open)

@@ -26,6 +26,10 @@ import warp as wp
 
 from . import diagnostics as dg
 
+#: particle slots per thread at least, where the thread count is automatic: below it the meetings
+#: between stages cost more than a thread saves (docs/performance.md, "Several CPU cores")
+SLOTS_PER_THREAD = 1000
+
 
 @functools.cache
 def make_span(vec3):
@@ -61,3 +65,196 @@ def pack(struct_type, values):
     for name, value in zip(names, values):
         setattr(out, name, value)
     return out
+
+
+# A spin barrier between the threads of one loop, in native code (GCC atomics: a full fence, so every
+# write before it is seen after it). ``rounds[me]`` counts this thread's arrivals; the r-th meeting is
+# passed once all ``threads`` have arrived r times. Both arrays are zeroed before each set of launches.
+_BARRIER = """
+    int r = __atomic_add_fetch(&rounds.data[me], 1, __ATOMIC_SEQ_CST);
+    __atomic_add_fetch(&arrivals.data[0], 1, __ATOMIC_SEQ_CST);
+    while (__atomic_load_n(&arrivals.data[0], __ATOMIC_SEQ_CST) < threads * r) { }
+    """
+
+
+@wp.func_native(_BARRIER)
+def meet(arrivals: wp.array(dtype=wp.int32), rounds: wp.array(dtype=wp.int32), me: int, threads: int):
+    ...
+
+
+@functools.cache
+def make_step_loop(features, predicted: bool, rotation: bool, leaving: bool):
+    """The loop one thread runs (a kernel of dim 1): ``steps`` steps over its slots [lo, hi), meeting the
+    other threads after the kick-drift and after the forces, as ``Simulation.step`` does them:
+
+        kick-drift  | meet | leave if some thread's drift asks for a rebuild | pair pass, wall stage | meet
+
+    then the closing kick. ``start_with_build`` = 1 resumes a step whose drift asked for a rebuild, after
+    the host has sorted the grid: the step goes on from the list build. ``progress[thread]``: the steps
+    completed (fewer than ``steps``: the loop left for a rebuild)."""
+    from .contacts import make_build_body, make_build_inputs
+    from .integrate import make_integrate_body, make_integrate_inputs
+    from .physics.forces import make_pair_body, make_pair_inputs
+    from .physics.wall_contacts import make_wall_body, make_wall_inputs
+
+    scalar = features.scalar
+    Span = make_span(features.vec3)
+    KickInputs = make_integrate_inputs(scalar)
+    PairInputs, WallInputs, BuildInputs = (make_pair_inputs(features), make_wall_inputs(features),
+                                           make_build_inputs(scalar))
+    kick = make_integrate_body(scalar, rotation, predicted, leaving, False, threaded=True)
+    pairs = make_pair_body(features, predicted, threaded=True)
+    walls = features.walls or features.meshes
+    wall_stage = make_wall_body(features, predicted) if walls else None
+    build = make_build_body(scalar, features.friction, features.rolling_history)
+
+    @wp.kernel(module="unique")
+    def step_loop(opening_kick: KickInputs, kick_drift: KickInputs, closing_kick: KickInputs, pair: PairInputs,
+                  wall: WallInputs, lists: BuildInputs, span: Span, steps: int, opening: int, start_with_build: int,
+                  threads: int, status_all: wp.array(dtype=wp.int32), arrivals: wp.array(dtype=wp.int32),
+                  rounds: wp.array(dtype=wp.int32), progress: wp.array(dtype=wp.int32)):
+        lo = span.first
+        hi = span.end
+        me = span.thread
+        s = int(0)
+        rebuilt = start_with_build
+        while s < steps:
+            if rebuilt == 0:
+                for i in range(lo, hi):
+                    if s == 0 and opening == 1:
+                        kick(i, opening_kick, span)
+                    else:
+                        kick(i, kick_drift, span)
+                meet(arrivals, rounds, me, threads)
+                for t in range(threads):
+                    if status_all[t * dg.SIZE + dg.REBUILD] != 0:
+                        progress[me] = s
+                        return
+            else:
+                for i in range(lo, hi):
+                    build(i, lists, lo)
+                rebuilt = 0
+            for i in range(lo, hi):
+                pairs(i, pair, span)
+                if wp.static(walls):
+                    wall_stage(i, wall)
+            meet(arrivals, rounds, me, threads)
+            s += 1
+        if steps > 0:
+            for i in range(lo, hi):
+                kick(i, closing_kick, span)
+        progress[me] = steps
+
+    return step_loop
+
+
+def unsupported(features, device) -> str | None:
+    """Why a simulation cannot step on several threads, or None where it can."""
+    if device.is_cuda:
+        return "a CUDA device runs every slot in parallel already"
+    if features.moving_walls:
+        return "a moving wall (its pose is set between the stages on one thread)"
+    if features.meshes:
+        return "a mesh wall (its candidate triangles are found on one thread)"
+    if features.wall_loads:
+        return "wall loads (the walls' sums are shared by every sphere)"
+    return None
+
+
+def merge(words: np.ndarray, out: np.ndarray) -> None:
+    """The threads' status words (T, SIZE) into one: the largest of each flag, count and particle, the
+    earliest error step, and the tunnelling partner of the word that names the tunnelling particle."""
+    out[:] = words.max(axis=0)
+    out[dg.ERROR_STEP] = words[:, dg.ERROR_STEP].min()
+    out[dg.TUNNEL_PARTNER] = words[int(np.argmax(words[:, dg.TUNNEL_PARTICLE])), dg.TUNNEL_PARTNER]
+
+
+class ThreadedSteps:
+    """``advance(k)``: k steps of a ``Simulation`` on ``threads`` CPU threads (the module docstring).
+
+    ``inputs``: the stages' field lists, each ending with the status word (replaced by each thread's
+    own): "open", "mid", "close" (kicks), "pair", "wall" (or None), and the contacts for the list build.
+    """
+
+    def __init__(self, sim, threads: int, inputs: dict):
+        from concurrent.futures import ThreadPoolExecutor
+
+        from .integrate import make_integrate_inputs
+        from .physics.forces import make_pair_inputs
+        from .physics.wall_contacts import make_wall_inputs
+
+        m, f = sim.model, sim.model.features
+        self.sim, self.threads, n, dev = sim, int(threads), sim.model.capacity, sim.device
+        self.kernel = make_step_loop(f, sim.integrator == "verlet_predicted", f.rotation,
+                                     sim.scene.domain is not None or bool(sim.scene.outlets))
+        T = self.threads
+        self.status_all = wp.zeros(T * dg.SIZE, dtype=wp.int32, device=dev)  # (T*SIZE,) each thread's status word
+        self.words = [self.status_all[t * dg.SIZE:(t + 1) * dg.SIZE] for t in range(T)]
+        self.reaction_force = wp.zeros(T * n, dtype=f.vec3, device=dev)  # (T*N,) N, reactions for later threads
+        self.reaction_torque = wp.zeros(T * n, dtype=f.vec3, device=dev)  # (T*N,) N m
+        self.arrivals = wp.zeros(1, dtype=wp.int32, device=dev)  # the barrier's count of arrivals
+        self.rounds = wp.zeros(T, dtype=wp.int32, device=dev)  # (T,) each thread's arrivals
+        self.progress = wp.zeros(T, dtype=wp.int32, device=dev)  # (T,) steps each thread completed
+        kick_type = make_integrate_inputs(f.scalar)
+        wall_type = make_wall_inputs(f)
+        c, st = sim.contacts, sim.state
+        self.per_thread = []
+        for word in self.words:
+            own = {name: pack(kick_type, inputs[name][:-1] + [word]) for name in ("open", "mid", "close")}
+            own["pair"] = pack(make_pair_inputs(f), inputs["pair"][:-1] + [word])
+            own["wall"] = wall_type() if inputs["wall"] is None else pack(wall_type, inputs["wall"][:-1] + [word])
+            own["lists"] = c.build_inputs(st.positions, st.velocities, word)
+            self.per_thread.append(own)
+        self.pool = ThreadPoolExecutor(T - 1, thread_name_prefix="warp_dem-step") if T > 1 else None
+        self._span = make_span(f.vec3)
+        self._launch(0, 0, 1, 0, [(0, 0)] * T)  # compiles and loads the loop (no steps, no slots)
+
+    def _ranges(self) -> list[tuple[int, int]]:
+        """Contiguous ranges of the active slots with about equal work each: a slot costs its listed pairs
+        plus two (its kick and walls), by the list of the last build."""
+        a = self.sim.population.active
+        cost = np.cumsum(self.sim.contacts.neighbor_count.numpy()[:a].astype(np.int64) + 2)
+        total = int(cost[-1]) if a else 0
+        edges = [0] + [int(np.searchsorted(cost, total * t / self.threads)) for t in range(1, self.threads)] + [a]
+        return [(edges[t], max(edges[t], edges[t + 1])) for t in range(self.threads)]
+
+    def _launch(self, steps: int, opening: int, start_with_build: int, thread: int, ranges) -> None:
+        own, (lo, hi) = self.per_thread[thread], ranges[thread]
+        span = self._span()
+        span.thread, span.first, span.end, span.slots = thread, lo, hi, self.sim.model.capacity
+        span.reaction_force, span.reaction_torque = self.reaction_force, self.reaction_torque
+        wp.launch(self.kernel, dim=1, device=self.sim.device,
+                  inputs=[own["open"], own["mid"], own["close"], own["pair"], own["wall"], own["lists"], span, steps,
+                          opening, start_with_build, self.threads, self.status_all, self.arrivals, self.rounds,
+                          self.progress])
+
+    def _run(self, steps: int, opening: int, start_with_build: int) -> int:
+        ranges = self._ranges()
+        main = self.sim.status.numpy()
+        for word in self.words:  # every thread starts from the simulation's status word
+            word.numpy()[:] = main
+        self.arrivals.zero_()
+        self.rounds.zero_()
+        others = [self.pool.submit(self._launch, steps, opening, start_with_build, t, ranges)
+                  for t in range(1, self.threads)]
+        self._launch(steps, opening, start_with_build, 0, ranges)
+        for job in others:
+            job.result()
+        merge(self.status_all.numpy().reshape(self.threads, dg.SIZE), main)
+        return int(self.progress.numpy()[0])
+
+    def advance(self, k: int) -> None:
+        """k steps: kick-drift ... closing kick, with each rebuild's grid sort on the host in between."""
+        opening, start_with_build = 1, 0
+        while True:
+            done = self._run(k, opening, start_with_build)
+            if done == k:
+                return
+            self.sim.contacts.sort_grid(self.sim.state.positions, self.sim.status)
+            k -= done
+            opening, start_with_build = 0, 1
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True)
+            self.pool = None
