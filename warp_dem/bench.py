@@ -114,7 +114,7 @@ def run_bench(particles: int, steps: int = POUR_STEPS, precision: str = "float32
         "mean_contacts_per_particle": 2.0 * mean_contacts / n,
         "rebuilds": sim.rebuilds, "peak_memory_bytes": _peak_rss_bytes(),
         "simulation_bytes_per_particle": sim.memory_bytes() / n,
-        "device": str(sim.device), "device_name": sim.device.name,
+        "device": str(sim.device), "device_name": sim.device.name, "threads": sim.threads,
         "timer": "cuda events" if events else "perf_counter after synchronize", "precision": precision, "scene": name,
         "specialized": sim_options.get("specialize", True),
     }
@@ -141,7 +141,7 @@ def format_bench(r: dict) -> str:
         f"(lattice {'x'.join(map(str, r['lattice']))}"
         + (f", rounded up from the {r['requested_particles']} asked for to fill it"
            if r.get("requested_particles", r["particles"]) != r["particles"] else "")
-        + f"), {r['steps']} steps, {r['precision']} on {r['device']}"
+        + f"), {r['steps']} steps, {r['precision']} on {r['device']}" + (f", {r['threads']} threads" if r.get('threads', 1) > 1 else "")
         + (f" ({r['device_name']})" if r.get("device_name") not in (None, "CPU") else ""),
         f"  wall seconds            {r['seconds']:.3f}",
         f"  particle-steps/s        {r['particle_steps_per_second']:.4g}",

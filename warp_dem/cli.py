@@ -99,6 +99,8 @@ def _bench(args) -> int:
     options = {"use_graph": not args.no_graph, "specialize": not args.general, "tangential": args.tangential}
     if args.skin is not None:
         options["skin"] = args.skin
+    if args.threads is not None:
+        options["threads"] = args.threads
     r = run_bench(args.particles, args.steps, args.precision, args.device, profile_steps=args.profile,
                   scene=args.scene, **options)
     print(json.dumps(r) if args.json else format_bench(r))
@@ -331,6 +333,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also time each kernel over STEPS eager steps after the timed run [200]")
     b.add_argument("--skin", type=_real("skin", lo=0.0), default=None,
                    help="neighbour-list skin [m]; 0 rebuilds the list every step [0.4 x radius]")
+    b.add_argument("--threads", type=_integer("threads", lo=1, hi=256), default=None,
+                   help="CPU threads [automatic: every core the process may use, for 2,000 particles or more]")
     b.add_argument("--no-graph", action="store_true", help="launch kernels one by one instead of a captured graph")
     b.add_argument("--scene", choices=["pour", "gas", "cluster", "drum"], default="pour",
                    help="pour: the benchmark; gas: elastic frictionless spheres in a closed box, no gravity; "

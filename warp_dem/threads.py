@@ -132,7 +132,7 @@ def make_step_loop(features, predicted: bool, rotation: bool, leaving: bool):
                         return
             else:
                 for i in range(lo, hi):
-                    build(i, lists, lo)
+                    build(i, lists, -1)  # (the host has cleared the flag and counted the build)
                 rebuilt = 0
             for i in range(lo, hi):
                 pairs(i, pair, span)
@@ -208,15 +208,23 @@ class ThreadedSteps:
         self.pool = ThreadPoolExecutor(T - 1, thread_name_prefix="warp_dem-step") if T > 1 else None
         self._span = make_span(f.vec3)
         self._launch(0, 0, 1, 0, [(0, 0)] * T)  # compiles and loads the loop (no steps, no slots)
+        self.ranges = self._ranges()  # (lo, hi) of each thread's slots, as of the last launch
 
     def _ranges(self) -> list[tuple[int, int]]:
         """Contiguous ranges of the active slots with about equal work each: a slot costs its listed pairs
-        plus two (its kick and walls), by the list of the last build."""
+        plus two (its kick and walls), by the list of the last build; each edge at the slot boundary
+        nearest its share. A range may be empty (fewer slots than threads)."""
         a = self.sim.population.active
-        cost = np.cumsum(self.sim.contacts.neighbor_count.numpy()[:a].astype(np.int64) + 2)
-        total = int(cost[-1]) if a else 0
-        edges = [0] + [int(np.searchsorted(cost, total * t / self.threads)) for t in range(1, self.threads)] + [a]
-        return [(edges[t], max(edges[t], edges[t + 1])) for t in range(self.threads)]
+        cost = np.concatenate([[0], np.cumsum(self.sim.contacts.neighbor_count.numpy()[:a].astype(np.int64) + 2)])
+        edges = [0]
+        for t in range(1, self.threads):
+            share = cost[-1] * t / self.threads
+            k = int(np.searchsorted(cost, share))  # cost[k - 1] < share <= cost[k]
+            if k > 0 and share - cost[k - 1] < cost[min(k, a)] - share:
+                k -= 1
+            edges.append(min(max(k, edges[-1]), a))
+        edges.append(a)
+        return [(edges[t], edges[t + 1]) for t in range(self.threads)]
 
     def _launch(self, steps: int, opening: int, start_with_build: int, thread: int, ranges) -> None:
         own, (lo, hi) = self.per_thread[thread], ranges[thread]
@@ -229,7 +237,7 @@ class ThreadedSteps:
                           self.progress])
 
     def _run(self, steps: int, opening: int, start_with_build: int) -> int:
-        ranges = self._ranges()
+        ranges = self.ranges = self._ranges()
         main = self.sim.status.numpy()
         for word in self.words:  # every thread starts from the simulation's status word
             word.numpy()[:] = main
@@ -251,6 +259,9 @@ class ThreadedSteps:
             if done == k:
                 return
             self.sim.contacts.sort_grid(self.sim.state.positions, self.sim.status)
+            status = self.sim.status.numpy()  # what the list build's first slot does on one thread
+            status[dg.REBUILD] = 0
+            status[dg.REBUILDS] += 1
             k -= done
             opening, start_with_build = 0, 1
 

@@ -1,0 +1,161 @@
+"""Stepping on several CPU threads (warp_dem/threads.py): the same run as on one thread, to round-off;
+the same bits for the same thread count; the rebuilds, the checks and particles coming and going on
+threads; and the option's errors."""
+
+import hashlib
+import os
+
+import numpy as np
+import pytest
+
+import warp_dem as wd
+from warp_dem import threads as th
+from warp_dem.scenes.pour import POUR_DT, benchmark_scene, pour_lattice
+from warp_dem.simulation import _threads
+
+MAT = wd.Material(2500.0, 5e7, 0.25, 0.5, 0.4, rolling_friction=0.05)
+
+
+def _packed_bed(side=8, seed=2):
+    """side^3 frictional spheres (rolling resistance too) on a lattice 1 % tighter than touching, in a
+    box under gravity, with random velocities: every sphere is in contact from the first step."""
+    rng = np.random.default_rng(seed)
+    r = 1e-3
+    idx = np.stack(np.meshgrid(*[np.arange(side)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    x = (idx + 0.5) * 1.98 * r
+    s = wd.Scene(gravity=(0.0, 0.0, -9.81))
+    s.add_spheres(x, r, MAT, velocities=rng.normal(0.0, 0.05, x.shape))
+    top = side * 1.98 * r
+    for p, n in [((0, 0, 0), (0, 0, 1)), ((0, 0, 0), (1, 0, 0)), ((top, 0, 0), (-1, 0, 0)),
+                 ((0, 0, 0), (0, 1, 0)), ((0, top, 0), (0, -1, 0))]:
+        s.add_plane(p, n)
+    return s
+
+
+def _state(sim):
+    return np.concatenate([sim.get(k).ravel() for k in ("positions", "velocities", "angular_velocities")])
+
+
+def _digest(sim):
+    return hashlib.sha256(_state(sim).tobytes()).hexdigest()
+
+
+def test_two_spheres_one_on_each_thread_collide_as_on_one_thread():
+    """The pair's reaction on the other thread's sphere passes through the reaction buffer: without it
+    sphere 1 would feel nothing. Two spheres: one addition order only, so the bits are equal."""
+    runs = []
+    for threads in (1, 2):
+        s = wd.Scene(gravity=(0.0, 0.0, 0.0))
+        s.add_spheres([[0.0, 0.0, 0.0], [2.5e-3, 0.0, 0.0]], 1e-3, MAT,
+                      velocities=[[0.3, 0.0, 0.01], [-0.3, 0.01, 0.0]])
+        sim = wd.Simulation(s, precision="float64", threads=threads)
+        assert sim.threads == threads
+        sim.step(400)
+        runs.append(sim)
+    one, two = runs
+    assert two._threaded.ranges == [(0, 1), (1, 2)]  # one sphere each: the pair crosses the threads
+    v = two.get("velocities")
+    assert v[0, 0] < -0.1 and v[1, 0] > 0.1  # they bounced
+    assert np.array_equal(_state(one), _state(two))
+
+
+def test_a_packed_bed_on_two_threads_agrees_with_one_to_round_off():
+    one = wd.Simulation(_packed_bed(), precision="float64", threads=1, check_every=100)
+    two = wd.Simulation(_packed_bed(), precision="float64", threads=2, check_every=100)
+    (lo, hi), _ = two._threaded.ranges
+    x = one.state.positions.numpy()
+    i, j = one.contacts.touching_pairs(x)
+    crossing = int(np.sum((i < hi) != (j < hi)))
+    assert crossing > 20  # many touching pairs cross the threads' boundary
+    for _ in range(3):
+        one.step(100)
+        two.step(100)
+        scale = np.abs(one.get("velocities")).max()
+        assert np.abs(one.get("positions") - two.get("positions")).max() < 1e-15
+        assert np.abs(one.get("velocities") - two.get("velocities")).max() < 1e-11 * scale
+    assert np.abs(one.get("velocities")).max() > 1e-3  # it moved
+
+
+def test_the_same_thread_count_repeats_bitwise():
+    digests = []
+    for _ in range(2):
+        sim = wd.Simulation(_packed_bed(seed=4), precision="float32", threads=2, check_every=150)
+        sim.step(600)
+        digests.append(_digest(sim))
+    assert digests[0] == digests[1]
+
+
+def test_rebuilds_inside_a_block_on_two_threads():
+    """The pour's first 1,200 steps: the lattice falls and lands, the list is rebuilt inside the blocks
+    (the threads leave their loop, the grid is sorted on the host, they resume at the list build)."""
+    n = 2000
+    sims = [wd.Simulation(benchmark_scene("pour", *pour_lattice(n)), dt=POUR_DT, precision="float64", threads=t,
+                          check_every=600) for t in (1, 2)]
+    for sim in sims:
+        sim.step(1200)
+    one, two = sims
+    assert one.rebuilds == two.rebuilds > 10
+    assert len(one.touching_pairs()) > 300  # it landed
+    assert np.abs(one.get("positions") - two.get("positions")).max() < 1e-13
+    assert np.array_equal(one.ids(), two.ids())
+
+
+def test_particles_come_and_go_on_two_threads():
+    """An inlet, an outlet and a domain: the active slots change at the checks, the ranges with them."""
+    sc = wd.Scene()
+    sc.add_plane((0, 0, 0), (0, 0, 1))
+    sc.add_box_fill((-0.02, -0.02, 0.002), (0.02, 0.02, 0.02), MAT, radii=0.002, count=80, seed=1)
+    sc.add_inlet((-0.02, -0.02, 0.05), (0.02, 0.02, 0.07), 0.002, MAT, rate=3000, count=120,
+                 velocity=(0, 0, -0.5), seed=3)
+    sc.add_outlet((-0.05, -0.05, -0.01), (0.0, 0.05, 0.004))
+    sc.set_domain((-0.03, -0.03, -0.05), (0.03, 0.03, 0.1))
+    sims = [wd.Simulation(sc, precision="float64", threads=t, check_every=200) for t in (1, 2)]
+    for sim in sims:
+        sim.step(2000)
+    one, two = sims
+    assert one.stats()["inserted"] == two.stats()["inserted"] > 50
+    assert one.stats()["removed"] == two.stats()["removed"] > 0
+    assert np.array_equal(one.ids(), two.ids())
+    assert np.abs(one.get("positions") - two.get("positions")).max() < 1e-9
+
+
+def test_a_blow_up_on_two_threads_is_named_as_on_one():
+    """Each thread writes its own status word; merged, they name the same particle, step and cause."""
+    messages = []
+    for threads in (1, 2):
+        s = wd.Scene(gravity=(0.0, 0.0, 0.0))
+        s.add_spheres([[0.0, 0.0, 0.0], [2.5e-3, 0.0, 0.0], [6e-3, 0.0, 0.0]], 1e-3, MAT,
+                      velocities=[[40.0, 0.0, 0.0], [-40.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+        sim = wd.Simulation(s, precision="float64", threads=threads, dt=2e-6, check_every=50)
+        with pytest.raises(wd.SimulationError) as err:
+            sim.step(200)
+        messages.append((str(err.value), err.value.step, err.value.particles, err.value.causes))
+    assert messages[0] == messages[1]
+
+
+def test_thread_count_resolution_and_errors(monkeypatch):
+    f = wd.Simulation(_packed_bed(side=3), precision="float32", threads=1).model.features
+    cpu = wd.Simulation(_packed_bed(side=3), threads=1).device
+    monkeypatch.delenv("WARP_DEM_THREADS", raising=False)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda _: {0, 1, 2, 3}, raising=False)
+    assert _threads(None, f, cpu, 500) == 1  # too small to gain
+    assert _threads(None, f, cpu, 2 * th.SLOTS_PER_THREAD) == 2
+    assert _threads(None, f, cpu, 100 * th.SLOTS_PER_THREAD) == 4  # every core
+    assert _threads(3, f, cpu, 10) == 3  # as asked
+    monkeypatch.setenv("WARP_DEM_THREADS", "2")
+    assert _threads(None, f, cpu, 10) == 2
+    monkeypatch.setenv("WARP_DEM_THREADS", "two")
+    with pytest.raises(ValueError, match=r"WARP_DEM_THREADS='two' is not a thread count; allowed: an integer 1 to"):
+        _threads(None, f, cpu, 10)
+    with pytest.raises(ValueError, match=r"Simulation: threads=0 is out of range; allowed: >= 1 and <= 256"):
+        wd.Options(threads=0)
+    with pytest.raises(TypeError, match=r"Simulation: threads=1.5 must be an integer"):
+        wd.Options(threads=1.5)
+
+
+def test_a_scene_that_cannot_use_threads_says_why():
+    s = _packed_bed(side=3)
+    s.add_plane((0, 0, 0.05), (0, 0, -1), motion=wd.Motion(linear_velocity=(0, 0, -0.01)))
+    with pytest.raises(ValueError, match=r"Simulation: threads=2 cannot be used with a moving wall .*allowed: 1"):
+        wd.Simulation(s, threads=2)
+    assert wd.Simulation(s).threads == 1  # automatic: one
