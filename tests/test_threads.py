@@ -7,6 +7,7 @@ import os
 
 import numpy as np
 import pytest
+import warp as wp
 
 import warp_dem as wd
 from warp_dem import threads as th
@@ -159,3 +160,25 @@ def test_a_scene_that_cannot_use_threads_says_why():
     with pytest.raises(ValueError, match=r"Simulation: threads=2 cannot be used with a moving wall .*allowed: 1"):
         wd.Simulation(s, threads=2)
     assert wd.Simulation(s).threads == 1  # automatic: one
+
+
+def test_stepping_on_threads_allocates_no_device_memory(monkeypatch):
+    """Every buffer the threads use is made when the simulation is built; step() allocates none (rebuilds
+    included), so the addresses packed into the loops' inputs stay valid."""
+    n = 2000
+    sim = wd.Simulation(benchmark_scene("pour", *pour_lattice(n)), dt=POUR_DT, threads=2, check_every=300)
+    allocator = sim.device.get_allocator()
+    made = []
+    original = type(allocator).allocate
+
+    def counted(self, size_in_bytes, *args, **kw):
+        made.append(size_in_bytes)
+        return original(self, size_in_bytes, *args, **kw)
+
+    monkeypatch.setattr(type(allocator), "allocate", counted)
+    wp.zeros(3, dtype=float, device=sim.device)  # the count sees an allocation
+    assert len(made) == 1
+    before = sim.rebuilds
+    sim.step(900)
+    assert sim.rebuilds > before + 3
+    assert made == [made[0]]

@@ -152,6 +152,11 @@ def unsupported(features, device) -> str | None:
     """Why a simulation cannot step on several threads, or None where it can."""
     if device.is_cuda:
         return "a CUDA device runs every slot in parallel already"
+    if wp.config.mode == "debug":
+        # Warp's CPU kernels share one static pointer to their tile storage (native/tile.h: LLVM's JIT has
+        # no thread-local storage), and in debug mode each launch reads through it as it ends: a launch
+        # that ends after another began reads the other's, or a stale one (it crashed here)
+        return "Warp's debug mode (its CPU launches share a tile-storage pointer that debug builds read)"
     if features.moving_walls:
         return "a moving wall (its pose is set between the stages on one thread)"
     if features.meshes:
@@ -205,7 +210,7 @@ class ThreadedSteps:
             own["wall"] = wall_type() if inputs["wall"] is None else pack(wall_type, inputs["wall"][:-1] + [word])
             own["lists"] = c.build_inputs(st.positions, st.velocities, word)
             self.per_thread.append(own)
-        self.pool = ThreadPoolExecutor(T - 1, thread_name_prefix="warp_dem-step") if T > 1 else None
+        self.pool = ThreadPoolExecutor(T, thread_name_prefix="warp_dem-step") if T > 1 else None
         self._span = make_span(f.vec3)
         self._launch(0, 0, 1, 0, [(0, 0)] * T)  # compiles and loads the loop (no steps, no slots)
         self.ranges = self._ranges()  # (lo, hi) of each thread's slots, as of the last launch
@@ -243,10 +248,8 @@ class ThreadedSteps:
             word.numpy()[:] = main
         self.arrivals.zero_()
         self.rounds.zero_()
-        others = [self.pool.submit(self._launch, steps, opening, start_with_build, t, ranges)
-                  for t in range(1, self.threads)]
-        self._launch(steps, opening, start_with_build, 0, ranges)
-        for job in others:
+        jobs = [self.pool.submit(self._launch, steps, opening, start_with_build, t, ranges) for t in range(self.threads)]
+        for job in jobs:
             job.result()
         merge(self.status_all.numpy().reshape(self.threads, dg.SIZE), main)
         return int(self.progress.numpy()[0])
