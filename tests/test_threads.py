@@ -17,7 +17,7 @@ from warp_dem.simulation import _threads
 MAT = wd.Material(2500.0, 5e7, 0.25, 0.5, 0.4, rolling_friction=0.05)
 
 
-def _packed_bed(side=8, seed=2):
+def _packed_bed(side=8, seed=2, floor=True):
     """side^3 frictional spheres (rolling resistance too) on a lattice 1 % tighter than touching, in a
     box under gravity, with random velocities: every sphere is in contact from the first step."""
     rng = np.random.default_rng(seed)
@@ -28,7 +28,7 @@ def _packed_bed(side=8, seed=2):
     s.add_spheres(x, r, MAT, velocities=rng.normal(0.0, 0.05, x.shape))
     top = side * 1.98 * r
     for p, n in [((0, 0, 0), (0, 0, 1)), ((0, 0, 0), (1, 0, 0)), ((top, 0, 0), (-1, 0, 0)),
-                 ((0, 0, 0), (0, 1, 0)), ((0, top, 0), (0, -1, 0))]:
+                 ((0, 0, 0), (0, 1, 0)), ((0, top, 0), (0, -1, 0))][0 if floor else 1:]:
         s.add_plane(p, n)
     return s
 
@@ -120,6 +120,29 @@ def test_particles_come_and_go_on_two_threads():
     assert np.abs(one.get("positions") - two.get("positions")).max() < 1e-9
 
 
+def test_a_moving_wall_a_mesh_and_wall_loads_on_two_threads():
+    """A piston (a moving plane) pressing the packed bed onto a mesh floor, with wall loads: thread 0 sets
+    the walls' poses between the stages, each thread finds its own mesh candidates and sums its own
+    loads, added together after each loop."""
+    loads, states = [], []
+    for threads in (1, 2):
+        s = _packed_bed(side=6, floor=False)
+        top = 5.5 * 1.98e-3 + 1e-3 - 1e-5  # touching the top layer
+        floor = s.add_mesh(np.array([[-0.01, -0.01, 0.0], [0.03, -0.01, 0.0], [0.03, 0.03, 0.0], [-0.01, 0.03, 0.0]]),
+                           np.array([[0, 1, 2], [0, 2, 3]]))
+        piston = s.add_plane((0, 0, top), (0, 0, -1), motion=wd.Motion(linear_velocity=(0, 0, -0.02)))
+        sim = wd.Simulation(s, precision="float64", threads=threads, check_every=100, wall_loads=True)
+        assert sim.threads == threads and sim.model.features.moving_walls and sim.model.features.meshes
+        sim.step(300)
+        loads.append(np.array([w["force"] for w in sim.wall_loads()]))
+        states.append(sim)
+    one, two = states
+    assert np.abs(loads[0][floor][2]) > 1e-3 and np.abs(loads[0][piston][2]) > 1e-3  # both press on the bed
+    assert np.abs(loads[0] - loads[1]).max() < 1e-10 * np.abs(loads[0]).max()
+    assert np.abs(one.get("positions") - two.get("positions")).max() < 1e-14
+    assert one.rebuilds == two.rebuilds
+
+
 def test_a_blow_up_on_two_threads_is_named_as_on_one():
     """Each thread writes its own status word; merged, they name the same particle, step and cause."""
     messages = []
@@ -154,12 +177,16 @@ def test_thread_count_resolution_and_errors(monkeypatch):
         wd.Options(threads=1.5)
 
 
-def test_a_scene_that_cannot_use_threads_says_why():
-    s = _packed_bed(side=3)
-    s.add_plane((0, 0, 0.05), (0, 0, -1), motion=wd.Motion(linear_velocity=(0, 0, -0.01)))
-    with pytest.raises(ValueError, match=r"Simulation: threads=2 cannot be used with a moving wall .*allowed: 1"):
-        wd.Simulation(s, threads=2)
-    assert wd.Simulation(s).threads == 1  # automatic: one
+def test_where_threads_cannot_run_the_error_says_why(monkeypatch):
+    """Warp's debug mode: its CPU launches share a tile-storage pointer that debug builds read at the
+    end of each launch, so two at once crash; the simulation refuses, or takes one thread."""
+    monkeypatch.delenv("WARP_DEM_THREADS", raising=False)
+    monkeypatch.setattr(wp.config, "mode", "debug")
+    with pytest.raises(ValueError, match=r"Simulation: threads=2 cannot be used with Warp's debug mode .*allowed: 1"):
+        wd.Simulation(_packed_bed(side=3), threads=2)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda _: {0, 1}, raising=False)
+    f = wd.Simulation(_packed_bed(side=3), threads=1).model.features
+    assert _threads(None, f, wp.get_device("cpu"), 10 * th.SLOTS_PER_THREAD) == 1
 
 
 def test_stepping_on_threads_allocates_no_device_memory(monkeypatch):

@@ -317,6 +317,7 @@ class Contacts:
         self.cell_particle = wp.zeros(n, dtype=wp.int32, device=dev)  # (N,) particle index at each sorted position
         self.grid = self.cell_first = None
         self._build_inputs = {}  # (positions, velocities, status, cells) pointers -> packed build inputs
+        self._candidate_inputs = {}  # (positions, status) pointers -> packed mesh broad-phase inputs
         # mesh walls: candidate triangles of each sphere (K_T slots, from the BVH at each build)
         self.walls = walls  # physics.wall_motion.WallState: the walls' poses for the broad phase
         kt = self.triangle_capacity = int(triangle_capacity) if f.meshes else 0
@@ -347,16 +348,12 @@ class Contacts:
     def rebuild(self, positions: wp.array, velocities: wp.array, status: wp.array) -> None:
         """Rebuild the list at the current positions, in place, carrying the springs over (no allocation)."""
         m = self.model
-        s = m.features.scalar
         self.sort_grid(positions, status)
-        wp.launch(self._kernel, dim=m.capacity, device=m.device, inputs=[self.build_inputs(positions, velocities, status)])
+        wp.launch(self._kernel, dim=m.capacity, device=m.device,
+                  inputs=[self.build_inputs(positions, velocities, status)])
         if m.features.meshes:
-            wl = self.walls
             wp.launch(self._candidates, dim=m.capacity, device=m.device,
-                      inputs=[m.particle_radius, m.mesh_id, m.mesh_first_triangle, m.mesh_vertices, m.mesh_triangles,
-                              s(self.skin), positions, wl.rotation, wl.translation, m.num_planes,
-                              self.triangle_capacity],
-                      outputs=[self.candidate_count, self.candidate_triangle, self.position_in_mesh, status])
+                      inputs=[self.candidate_inputs(positions, status)])
 
     def sort_grid(self, positions: wp.array, status: wp.array) -> None:
         """The first half of a rebuild: the hash grid at the current positions, and the points in its
@@ -379,6 +376,20 @@ class Contacts:
                 self.capacity, self.neighbor_count, self.neighbor_partner, self.contact_history, self.contact_rolling,
                 self.position_at_build, status])
         return self._build_inputs[key]
+
+    def candidate_inputs(self, positions: wp.array, status: wp.array):
+        """The mesh broad phase's inputs (``meshes.make_candidate_inputs``), packed once for each status word."""
+        from .physics.meshes import make_candidate_inputs
+
+        key = (positions.ptr, status.ptr)
+        if key not in self._candidate_inputs:
+            m, wl = self.model, self.walls
+            s = m.features.scalar
+            self._candidate_inputs[key] = pack(make_candidate_inputs(s), [
+                m.particle_radius, m.mesh_id, m.mesh_first_triangle, m.mesh_vertices, m.mesh_triangles, s(self.skin),
+                positions, wl.rotation, wl.translation, m.num_planes, self.triangle_capacity, self.candidate_count,
+                self.candidate_triangle, self.position_in_mesh, status])
+        return self._candidate_inputs[key]
 
     def listed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Host copies of the listed pairs: (mask (N,K) of the used slots, owner (P,), partner (P,)) in

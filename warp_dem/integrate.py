@@ -68,8 +68,8 @@ def make_integrate_body(scalar, rotation: bool = True, predict: bool = False, le
     status[LEAVING] (the host removes the sphere at the next check). ``moving_meshes``: a mesh wall moves,
     so the list is also rebuilt once a sphere has moved more than skin/2 relative to a mesh, in the mesh's
     own frame (where its candidate triangles were found). ``threaded``: the kick first folds in the
-    reactions that threads before this one left for slot i (threads.py); the once-a-step work is done
-    by the first slot of each thread's range (each thread has its own status word)."""
+    reactions that threads before this one left for slot i (threads.py). Slot 0 does the once-a-step
+    work (the step count, the walls' sums); a thread whose range lacks it has the loop do it."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     IntegrateInputs = make_integrate_inputs(scalar)
     Span = make_span(vec3)
@@ -84,7 +84,7 @@ def make_integrate_body(scalar, rotation: bool = True, predict: bool = False, le
                 io.wall_force[k] = wp.vec3d(0.0, 0.0, 0.0)
                 io.wall_torque[k] = wp.vec3d(0.0, 0.0, 0.0)
         if i >= io.status[dg.ACTIVE]:  # an inactive slot; thread 0 still counts the step
-            if i == span.first and io.drift_dt > zero:
+            if i == 0 and io.drift_dt > zero:
                 io.status[dg.STEP] = io.status[dg.STEP] + 1
             return
         f = io.forces[i]
@@ -151,7 +151,7 @@ def make_integrate_body(scalar, rotation: bool = True, predict: bool = False, le
             if not wp.isfinite(x + v + w):
                 wp.atomic_max(io.status, dg.NONFINITE_PARTICLE, i + 1)
                 wp.atomic_min(io.status, dg.ERROR_STEP, io.status[dg.STEP])
-            if i == span.first:
+            if i == 0:
                 io.status[dg.STEP] = io.status[dg.STEP] + 1
 
     return integrate_body

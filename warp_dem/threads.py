@@ -39,7 +39,7 @@ def make_span(vec3):
     @wp.struct
     class Span:
         thread: int  # t, this thread's index
-        first: int  # the first slot of its range: it does the once-a-step work (the step counter)
+        first: int  # the first slot of its range
         end: int  # one past the last slot of its range: reactions on slots >= end go to the buffer
         slots: int  # N, the stride of the per-thread reaction buffers
         reaction_force: wp.array(dtype=vec3)  # (T*N,) N: [t*N, (t+1)*N) thread t's reactions on others' slots
@@ -85,47 +85,71 @@ def meet(arrivals: wp.array(dtype=wp.int32), rounds: wp.array(dtype=wp.int32), m
 @functools.cache
 def make_step_loop(features, predicted: bool, rotation: bool, leaving: bool):
     """The loop one thread runs (a kernel of dim 1): ``steps`` steps over its slots [lo, hi), meeting the
-    other threads after the kick-drift and after the forces, as ``Simulation.step`` does them:
+    other threads between the stages, as ``Simulation.step`` does them:
 
-        kick-drift  | meet | leave if some thread's drift asks for a rebuild | pair pass, wall stage | meet
+        kick-drift | meet | [thread 0: the walls' poses | meet] | leave if some thread's drift asks for a
+        rebuild | pair pass and wall stage | meet
 
     then the closing kick. ``start_with_build`` = 1 resumes a step whose drift asked for a rebuild, after
-    the host has sorted the grid: the step goes on from the list build. ``progress[thread]``: the steps
-    completed (fewer than ``steps``: the loop left for a rebuild)."""
+    the host has sorted the grid: the step goes on from the list build (and the mesh broad phase).
+    ``progress[thread]``: the steps completed (fewer than ``steps``: the loop left for a rebuild)."""
     from .contacts import make_build_body, make_build_inputs
     from .integrate import make_integrate_body, make_integrate_inputs
     from .physics.forces import make_pair_body, make_pair_inputs
+    from .physics.meshes import make_candidate_inputs, make_candidates_body
     from .physics.wall_contacts import make_wall_body, make_wall_inputs
+    from .physics.wall_motion import make_pose_body, make_pose_inputs
 
     scalar = features.scalar
     Span = make_span(features.vec3)
     KickInputs = make_integrate_inputs(scalar)
     PairInputs, WallInputs, BuildInputs = (make_pair_inputs(features), make_wall_inputs(features),
                                            make_build_inputs(scalar))
-    kick = make_integrate_body(scalar, rotation, predicted, leaving, False, threaded=True)
+    meshes, moving = features.meshes, features.moving_walls
+    kick = make_integrate_body(scalar, rotation, predicted, leaving, meshes and moving, threaded=True)
     pairs = make_pair_body(features, predicted, threaded=True)
-    walls = features.walls or features.meshes
+    walls = features.walls or meshes
     wall_stage = make_wall_body(features, predicted) if walls else None
     build = make_build_body(scalar, features.friction, features.rolling_history)
+    MeshInputs, PoseInputs = make_candidate_inputs(scalar), make_pose_inputs(scalar)
+    candidates = make_candidates_body(scalar, moving) if meshes else None
+    pose = make_pose_body(scalar) if moving else None
 
     @wp.kernel(module="unique")
     def step_loop(opening_kick: KickInputs, kick_drift: KickInputs, closing_kick: KickInputs, pair: PairInputs,
-                  wall: WallInputs, lists: BuildInputs, span: Span, steps: int, opening: int, start_with_build: int,
-                  threads: int, status_all: wp.array(dtype=wp.int32), arrivals: wp.array(dtype=wp.int32),
-                  rounds: wp.array(dtype=wp.int32), progress: wp.array(dtype=wp.int32)):
+                  wall: WallInputs, lists: BuildInputs, mesh: MeshInputs, poses: PoseInputs, span: Span, steps: int,
+                  opening: int, start_with_build: int, threads: int, status_all: wp.array(dtype=wp.int32),
+                  arrivals: wp.array(dtype=wp.int32), rounds: wp.array(dtype=wp.int32),
+                  progress: wp.array(dtype=wp.int32)):
         lo = span.first
         hi = span.end
         me = span.thread
+        counts = lo > 0 or hi == lo  # slot 0 is not ours: this loop does its once-a-step work
+        walls_now = kick_drift.wall_force  # (2W,) this thread's wall loads: this pass, and the block's sum
+        turns_now = kick_drift.wall_torque
+        nw = kick_drift.num_walls
         s = int(0)
         rebuilt = start_with_build
         while s < steps:
             if rebuilt == 0:
+                if counts:
+                    status_all[me * dg.SIZE + dg.STEP] = status_all[me * dg.SIZE + dg.STEP] + 1
+                    for k in range(nw):
+                        walls_now[nw + k] = walls_now[nw + k] + walls_now[k]
+                        turns_now[nw + k] = turns_now[nw + k] + turns_now[k]
+                        walls_now[k] = wp.vec3d(0.0, 0.0, 0.0)
+                        turns_now[k] = wp.vec3d(0.0, 0.0, 0.0)
                 for i in range(lo, hi):
                     if s == 0 and opening == 1:
                         kick(i, opening_kick, span)
                     else:
                         kick(i, kick_drift, span)
                 meet(arrivals, rounds, me, threads)
+                if wp.static(moving):  # where the walls are at the new time, for the build and the forces
+                    if me == 0:
+                        for k in range(nw):
+                            pose(k, poses)
+                    meet(arrivals, rounds, me, threads)
                 for t in range(threads):
                     if status_all[t * dg.SIZE + dg.REBUILD] != 0:
                         progress[me] = s
@@ -133,6 +157,8 @@ def make_step_loop(features, predicted: bool, rotation: bool, leaving: bool):
             else:
                 for i in range(lo, hi):
                     build(i, lists, -1)  # (the host has cleared the flag and counted the build)
+                    if wp.static(meshes):
+                        candidates(i, mesh)
                 rebuilt = 0
             for i in range(lo, hi):
                 pairs(i, pair, span)
@@ -157,12 +183,6 @@ def unsupported(features, device) -> str | None:
         # no thread-local storage), and in debug mode each launch reads through it as it ends: a launch
         # that ends after another began reads the other's, or a stale one (it crashed here)
         return "Warp's debug mode (its CPU launches share a tile-storage pointer that debug builds read)"
-    if features.moving_walls:
-        return "a moving wall (its pose is set between the stages on one thread)"
-    if features.meshes:
-        return "a mesh wall (its candidate triangles are found on one thread)"
-    if features.wall_loads:
-        return "wall loads (the walls' sums are shared by every sphere)"
     return None
 
 
@@ -178,7 +198,9 @@ class ThreadedSteps:
     """``advance(k)``: k steps of a ``Simulation`` on ``threads`` CPU threads (the module docstring).
 
     ``inputs``: the stages' field lists, each ending with the status word (replaced by each thread's
-    own): "open", "mid", "close" (kicks), "pair", "wall" (or None), and the contacts for the list build.
+    own): "open", "mid", "close" (kicks), "pair", "wall" (or None). The list build, the mesh broad phase
+    and the walls' poses come from the simulation's contacts and walls. Threads after the first add the
+    walls' loads and work into their own sums, added to the simulation's after each loop.
     """
 
     def __init__(self, sim, threads: int, inputs: dict):
@@ -186,13 +208,15 @@ class ThreadedSteps:
 
         from .integrate import make_integrate_inputs
         from .physics.forces import make_pair_inputs
+        from .physics.meshes import make_candidate_inputs
         from .physics.wall_contacts import make_wall_inputs
+        from .physics.wall_motion import make_pose_inputs
 
-        m, f = sim.model, sim.model.features
+        f = sim.model.features
         self.sim, self.threads, n, dev = sim, int(threads), sim.model.capacity, sim.device
         self.kernel = make_step_loop(f, sim.integrator == "verlet_predicted", f.rotation,
                                      sim.scene.domain is not None or bool(sim.scene.outlets))
-        T = self.threads
+        T, c, st, wl = self.threads, sim.contacts, sim.state, sim.walls
         self.status_all = wp.zeros(T * dg.SIZE, dtype=wp.int32, device=dev)  # (T*SIZE,) each thread's status word
         self.words = [self.status_all[t * dg.SIZE:(t + 1) * dg.SIZE] for t in range(T)]
         self.reaction_force = wp.zeros(T * n, dtype=f.vec3, device=dev)  # (T*N,) N, reactions for later threads
@@ -200,15 +224,25 @@ class ThreadedSteps:
         self.arrivals = wp.zeros(1, dtype=wp.int32, device=dev)  # the barrier's count of arrivals
         self.rounds = wp.zeros(T, dtype=wp.int32, device=dev)  # (T,) each thread's arrivals
         self.progress = wp.zeros(T, dtype=wp.int32, device=dev)  # (T,) steps each thread completed
-        kick_type = make_integrate_inputs(f.scalar)
-        wall_type = make_wall_inputs(f)
-        c, st = sim.contacts, sim.state
+        # (T-1, ...) the walls' loads and work of threads 1.. (thread 0 adds into the simulation's own)
+        self.loads = [(wp.zeros_like(wl.force), wp.zeros_like(wl.torque), wp.zeros_like(wl.work)) for _ in range(1, T)]
+        kick_type, wall_type = make_integrate_inputs(f.scalar), make_wall_inputs(f)
         self.per_thread = []
-        for word in self.words:
+        for t, word in enumerate(self.words):
             own = {name: pack(kick_type, inputs[name][:-1] + [word]) for name in ("open", "mid", "close")}
             own["pair"] = pack(make_pair_inputs(f), inputs["pair"][:-1] + [word])
             own["wall"] = wall_type() if inputs["wall"] is None else pack(wall_type, inputs["wall"][:-1] + [word])
+            if t > 0:
+                force, torque, work = self.loads[t - 1]
+                for kick in ("open", "mid", "close"):
+                    own[kick].wall_force, own[kick].wall_torque = force, torque
+                if inputs["wall"] is not None:
+                    own["wall"].wall_force, own["wall"].wall_torque, own["wall"].wall_work = force, torque, work
             own["lists"] = c.build_inputs(st.positions, st.velocities, word)
+            own["mesh"] = (c.candidate_inputs(st.positions, word) if f.meshes
+                           else make_candidate_inputs(f.scalar)())
+            own["poses"] = (wl.pose_inputs(word, dg.STEP) if f.moving_walls and t == 0
+                            else make_pose_inputs(f.scalar)())
             self.per_thread.append(own)
         self.pool = ThreadPoolExecutor(T, thread_name_prefix="warp_dem-step") if T > 1 else None
         self._span = make_span(f.vec3)
@@ -237,9 +271,9 @@ class ThreadedSteps:
         span.thread, span.first, span.end, span.slots = thread, lo, hi, self.sim.model.capacity
         span.reaction_force, span.reaction_torque = self.reaction_force, self.reaction_torque
         wp.launch(self.kernel, dim=1, device=self.sim.device,
-                  inputs=[own["open"], own["mid"], own["close"], own["pair"], own["wall"], own["lists"], span, steps,
-                          opening, start_with_build, self.threads, self.status_all, self.arrivals, self.rounds,
-                          self.progress])
+                  inputs=[own["open"], own["mid"], own["close"], own["pair"], own["wall"], own["lists"], own["mesh"],
+                          own["poses"], span, steps, opening, start_with_build, self.threads, self.status_all,
+                          self.arrivals, self.rounds, self.progress])
 
     def _run(self, steps: int, opening: int, start_with_build: int) -> int:
         ranges = self.ranges = self._ranges()
@@ -252,6 +286,12 @@ class ThreadedSteps:
         for job in jobs:
             job.result()
         merge(self.status_all.numpy().reshape(self.threads, dg.SIZE), main)
+        wl = self.sim.walls
+        for own, total in zip(zip(*self.loads), (wl.force, wl.torque, wl.work)) if self.loads else ():
+            sums = total.numpy()  # (a view: the CPU's arrays are host memory)
+            for part in own:
+                sums += part.numpy()
+                part.zero_()
         return int(self.progress.numpy()[0])
 
     def advance(self, k: int) -> None:
@@ -267,8 +307,3 @@ class ThreadedSteps:
             status[dg.REBUILDS] += 1
             k -= done
             opening, start_with_build = 0, 1
-
-    def close(self) -> None:
-        if self.pool is not None:
-            self.pool.shutdown(wait=True)
-            self.pool = None
