@@ -82,3 +82,31 @@ def test_device_check_writes_the_suite_line_and_the_benchmarks(tmp_path, capsys)
     one = json.loads((out / "bench_1000.json").read_text())
     assert one["steps"] == 20 and one["particle_steps_per_second"] > 0
     assert (out / "pytest.txt").read_text().count("passed") >= 1
+
+
+def test_the_step_kernels_compile_for_an_h100():
+    """No GPU is lent here, but Warp's bundled NVRTC compiles CUDA code without one: every kernel a step
+    launches, for a scene with planes, a moving mesh, wall loads and rolling springs (the drum bench), is
+    compiled for sm_90 (an H100). Device-only mistakes (a CPU-only builtin, a struct a GPU cannot take)
+    fail here, before a GPU session."""
+    import tempfile
+
+    import warp as wp
+
+    from warp_dem.scenes.pour import POUR_DT, benchmark_scene
+
+    sim = wd.Simulation(benchmark_scene("drum", 2, 2, 2), dt=POUR_DT, threads=1)
+    f = sim.model.features
+    assert f.meshes and f.moving_walls and f.wall_loads and f.rolling_history
+    kernels = [sim._integrate, sim._forces, sim._wall_pass, sim.contacts._kernel, sim.contacts._sort_kernel,
+               sim.contacts._candidates, sim.walls._kernel, sim._energy_kernel]
+    with tempfile.TemporaryDirectory() as out:
+        try:
+            wp.compile_aot_module(kernels[0].module, arch=90, module_dir=out)
+        except Exception as e:  # noqa: BLE001 - a Warp build without NVRTC cannot compile CUDA at all
+            if "nvrtc" in str(e).lower() or "cuda" in str(e).lower():
+                pytest.skip(f"this Warp build cannot compile CUDA code here: {e}")
+            raise
+        for k in kernels:
+            files = wp.compile_aot_module(k.module, arch=90, module_dir=out)
+            assert any(p.name.endswith(".sm90.cubin") and p.stat().st_size > 0 for p in files), k.key
