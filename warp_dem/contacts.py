@@ -25,7 +25,6 @@ import warp as wp
 
 from . import diagnostics as dg
 from .model import Model
-from .threads import pack
 
 
 @wp.func
@@ -146,94 +145,118 @@ def make_build_body(scalar, history: bool = True, rolling_history: bool = False)
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     BuildInputs = make_build_inputs(scalar)
 
-    @wp.func
-    def build_body(i: int, io: BuildInputs, first: int):
+    @wp.func(inline=True)
+    def build_body(
+        i: int,
+        cell_position: wp.array(dtype=vec3),  # (N,) m, in the grid's sorted order
+        cell_particle: wp.array(dtype=wp.int32),  # (N,)
+        cell_first: wp.array(dtype=wp.int32),  # (C+1,)
+        cell_width_inv: scalar,  # 1/m
+        dim_x: int,
+        dim_y: int,
+        dim_z: int,
+        positions: wp.array(dtype=vec3),  # (N,) m
+        velocities: wp.array(dtype=vec3),  # (N,) m/s
+        particle_radius: wp.array(dtype=scalar),  # (N,) m
+        radius_max: scalar,  # m
+        skin: scalar,  # m
+        inv_dt: scalar,  # 1/s
+        max_overlap: scalar,  # a pair may close by this fraction of the smaller radius per step
+        capacity: int,  # K, slots per particle
+        neighbor_count: wp.array(dtype=wp.int32),  # (N,) updated in place
+        neighbor_partner: wp.array(dtype=wp.int32),  # (N*K,)
+        contact_history: wp.array(dtype=vec3),  # (N*K,) m, tangential springs
+        contact_rolling: wp.array(dtype=vec3),  # (N*K,) N m, rolling springs (length 1 when unused)
+        position_at_build: wp.array(dtype=vec3),  # (N,) m
+        status: wp.array(dtype=wp.int32),
+        first: int,
+    ):
         # In place: thread i reads and writes only i's own slots. The old pairs still within reach are
         # kept first (compacted, springs and all); the cell walk then appends the new ones. The
         # result is exactly the set of j > i within reach: a kept pair passes the same test in both.
-        if i >= io.status[dg.ACTIVE]:  # an inactive slot: never listed, lists nothing
+        if i >= status[dg.ACTIVE]:  # an inactive slot: never listed, lists nothing
             if i == first:
-                io.status[dg.REBUILD] = 0
-                io.status[dg.REBUILDS] = io.status[dg.REBUILDS] + 1
+                status[dg.REBUILD] = 0
+                status[dg.REBUILDS] = status[dg.REBUILDS] + 1
             return
-        x = io.positions[i]
-        ri = io.particle_radius[i]
-        base = i * io.capacity
+        x = positions[i]
+        ri = particle_radius[i]
+        base = i * capacity
         kept = int(0)
-        for k in range(wp.min(io.neighbor_count[i], io.capacity)):
-            j = io.neighbor_partner[base + k]
-            reach = ri + io.particle_radius[j] + io.skin
-            if wp.length_sq(io.positions[j] - x) < reach * reach:
-                io.neighbor_partner[base + kept] = j
+        for k in range(wp.min(neighbor_count[i], capacity)):
+            j = neighbor_partner[base + k]
+            reach = ri + particle_radius[j] + skin
+            if wp.length_sq(positions[j] - x) < reach * reach:
+                neighbor_partner[base + kept] = j
                 if wp.static(history):
-                    io.contact_history[base + kept] = io.contact_history[base + k]
+                    contact_history[base + kept] = contact_history[base + k]
                 if wp.static(rolling_history):
-                    io.contact_rolling[base + kept] = io.contact_rolling[base + k]
+                    contact_rolling[base + kept] = contact_rolling[base + k]
                 kept += 1
         n = kept
         zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
         # the cells that wp.hash_grid_query visits one by one (the box x +- r, at most one period of the
         # hash per axis), walked as rows along x: a row's cells are consecutive in the sorted order, so
         # it is one range of points (two where it wraps), with no per-cell lookup and wrap
-        r = ri + io.radius_max + io.skin
-        x0 = _cell_coord((x[0] - r) * io.cell_width_inv)
-        nx = wp.min(_cell_coord((x[0] + r) * io.cell_width_inv) - x0, io.dim_x - 1) + 1
-        y0 = _cell_coord((x[1] - r) * io.cell_width_inv)
-        ny = wp.min(_cell_coord((x[1] + r) * io.cell_width_inv) - y0, io.dim_y - 1) + 1
-        z0 = _cell_coord((x[2] - r) * io.cell_width_inv)
-        nz = wp.min(_cell_coord((x[2] + r) * io.cell_width_inv) - z0, io.dim_z - 1) + 1
-        cx = _wrap(x0, io.dim_x)
+        r = ri + radius_max + skin
+        x0 = _cell_coord((x[0] - r) * cell_width_inv)
+        nx = wp.min(_cell_coord((x[0] + r) * cell_width_inv) - x0, dim_x - 1) + 1
+        y0 = _cell_coord((x[1] - r) * cell_width_inv)
+        ny = wp.min(_cell_coord((x[1] + r) * cell_width_inv) - y0, dim_y - 1) + 1
+        z0 = _cell_coord((x[2] - r) * cell_width_inv)
+        nz = wp.min(_cell_coord((x[2] + r) * cell_width_inv) - z0, dim_z - 1) + 1
+        cx = _wrap(x0, dim_x)
         for dz in range(nz):
             for dy in range(ny):
-                row = (_wrap(z0 + dz, io.dim_z) * io.dim_y + _wrap(y0 + dy, io.dim_y)) * io.dim_x
+                row = (_wrap(z0 + dz, dim_z) * dim_y + _wrap(y0 + dy, dim_y)) * dim_x
                 for part in range(2):  # [cx, cx + nx) clipped to the row, then the wrapped rest
                     lo = row + cx
-                    hi = row + wp.min(cx + nx, io.dim_x)
+                    hi = row + wp.min(cx + nx, dim_x)
                     if part == 1:
                         lo = row
-                        hi = row + wp.max(cx + nx - io.dim_x, 0)
-                    for s in range(io.cell_first[lo], io.cell_first[hi]):
-                        j = io.cell_particle[s]
+                        hi = row + wp.max(cx + nx - dim_x, 0)
+                    for s in range(cell_first[lo], cell_first[hi]):
+                        j = cell_particle[s]
                         if j > i:
-                            dist_sq = wp.length_sq(io.cell_position[s] - x)
-                            reach = ri + io.particle_radius[j] + io.skin
+                            dist_sq = wp.length_sq(cell_position[s] - x)
+                            reach = ri + particle_radius[j] + skin
                             if dist_sq < reach * reach:
                                 listed = bool(False)
                                 for k in range(kept):
-                                    if io.neighbor_partner[base + k] == j:
+                                    if neighbor_partner[base + k] == j:
                                         listed = True
                                 if not listed:
-                                    if n < io.capacity:
-                                        io.neighbor_partner[base + n] = j
+                                    if n < capacity:
+                                        neighbor_partner[base + n] = j
                                         if wp.static(history):
-                                            io.contact_history[base + n] = zero
+                                            contact_history[base + n] = zero
                                         if wp.static(rolling_history):
-                                            io.contact_rolling[base + n] = zero
+                                            contact_rolling[base + n] = zero
                                     n += 1
-        io.neighbor_count[i] = n
-        io.position_at_build[i] = x
+        neighbor_count[i] = n
+        position_at_build[i] = x
         # Tunnelling. A pair that closes by more than max_overlap of the smaller radius in one step can
         # pass through itself between two steps unseen, or start its contact far too deep; a sphere that
         # moves more than its radius in one step can jump through one that is not yet listed. A sphere
         # moving over half the skin per step forces a rebuild every step, so the fast ones are checked
         # here at every step (and the force pass pays nothing for it).
-        v = io.velocities[i]
-        if wp.length_sq(v) > (ri * io.inv_dt) * (ri * io.inv_dt):
-            wp.atomic_max(io.status, dg.STRIDE_PARTICLE, i + 1)
-            wp.atomic_min(io.status, dg.ERROR_STEP, io.status[dg.STEP])
-        for k in range(wp.min(n, io.capacity)):
-            j = io.neighbor_partner[base + k]
-            limit = io.max_overlap * wp.min(ri, io.particle_radius[j]) * io.inv_dt  # m/s
-            if wp.length_sq(io.velocities[j] - v) > limit * limit:
-                if wp.atomic_max(io.status, dg.TUNNEL_PARTICLE, i + 1) < i + 1:
-                    io.status[dg.TUNNEL_PARTNER] = j + 1  # diagnostic only: on a GPU a race may pair it wrongly
-                wp.atomic_min(io.status, dg.ERROR_STEP, io.status[dg.STEP])
-        if n > io.capacity:
-            wp.atomic_max(io.status, dg.OVERFLOW_COUNT, n)
-            wp.atomic_max(io.status, dg.OVERFLOW_PARTICLE, i + 1)
+        v = velocities[i]
+        if wp.length_sq(v) > (ri * inv_dt) * (ri * inv_dt):
+            wp.atomic_max(status, dg.STRIDE_PARTICLE, i + 1)
+            wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
+        for k in range(wp.min(n, capacity)):
+            j = neighbor_partner[base + k]
+            limit = max_overlap * wp.min(ri, particle_radius[j]) * inv_dt  # m/s
+            if wp.length_sq(velocities[j] - v) > limit * limit:
+                if wp.atomic_max(status, dg.TUNNEL_PARTICLE, i + 1) < i + 1:
+                    status[dg.TUNNEL_PARTNER] = j + 1  # diagnostic only: on a GPU a race may pair it wrongly
+                wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
+        if n > capacity:
+            wp.atomic_max(status, dg.OVERFLOW_COUNT, n)
+            wp.atomic_max(status, dg.OVERFLOW_PARTICLE, i + 1)
         if i == first:
-            io.status[dg.REBUILD] = 0
-            io.status[dg.REBUILDS] = io.status[dg.REBUILDS] + 1
+            status[dg.REBUILD] = 0
+            status[dg.REBUILDS] = status[dg.REBUILDS] + 1
 
     return build_body
 
@@ -241,12 +264,35 @@ def make_build_body(scalar, history: bool = True, rolling_history: bool = False)
 @functools.cache
 def make_build_kernel(scalar, history: bool = True, rolling_history: bool = False):
     """The list build over every slot, one thread (``make_build_body``)."""
+    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     BuildInputs = make_build_inputs(scalar)
     build_body = make_build_body(scalar, history, rolling_history)
 
     @wp.kernel(module="unique")
-    def build_neighbors(io: BuildInputs):
-        build_body(wp.tid(), io, 0)
+    def build_neighbors(
+        cell_position: wp.array(dtype=vec3),  # (N,) m, in the grid's sorted order
+        cell_particle: wp.array(dtype=wp.int32),  # (N,)
+        cell_first: wp.array(dtype=wp.int32),  # (C+1,)
+        cell_width_inv: scalar,  # 1/m
+        dim_x: int,
+        dim_y: int,
+        dim_z: int,
+        positions: wp.array(dtype=vec3),  # (N,) m
+        velocities: wp.array(dtype=vec3),  # (N,) m/s
+        particle_radius: wp.array(dtype=scalar),  # (N,) m
+        radius_max: scalar,  # m
+        skin: scalar,  # m
+        inv_dt: scalar,  # 1/s
+        max_overlap: scalar,  # a pair may close by this fraction of the smaller radius per step
+        capacity: int,  # K, slots per particle
+        neighbor_count: wp.array(dtype=wp.int32),  # (N,) updated in place
+        neighbor_partner: wp.array(dtype=wp.int32),  # (N*K,)
+        contact_history: wp.array(dtype=vec3),  # (N*K,) m, tangential springs
+        contact_rolling: wp.array(dtype=vec3),  # (N*K,) N m, rolling springs (length 1 when unused)
+        position_at_build: wp.array(dtype=vec3),  # (N,) m
+        status: wp.array(dtype=wp.int32),
+    ):
+        build_body(wp.tid(), cell_position, cell_particle, cell_first, cell_width_inv, dim_x, dim_y, dim_z, positions, velocities, particle_radius, radius_max, skin, inv_dt, max_overlap, capacity, neighbor_count, neighbor_partner, contact_history, contact_rolling, position_at_build, status, 0)
 
     return build_neighbors
 
@@ -316,8 +362,6 @@ class Contacts:
         self.cell_position = wp.zeros(n, dtype=f.vec3, device=dev)  # (N,) m, positions in the grid's cell order
         self.cell_particle = wp.zeros(n, dtype=wp.int32, device=dev)  # (N,) particle index at each sorted position
         self.grid = self.cell_first = None
-        self._build_inputs = {}  # (positions, velocities, status, cells) pointers -> packed build inputs
-        self._candidate_inputs = {}  # (positions, status) pointers -> packed mesh broad-phase inputs
         # mesh walls: candidate triangles of each sphere (K_T slots, from the BVH at each build)
         self.walls = walls  # physics.wall_motion.WallState: the walls' poses for the broad phase
         kt = self.triangle_capacity = int(triangle_capacity) if f.meshes else 0
@@ -349,11 +393,9 @@ class Contacts:
         """Rebuild the list at the current positions, in place, carrying the springs over (no allocation)."""
         m = self.model
         self.sort_grid(positions, status)
-        wp.launch(self._kernel, dim=m.capacity, device=m.device,
-                  inputs=[self.build_inputs(positions, velocities, status)])
+        wp.launch(self._kernel, dim=m.capacity, device=m.device, inputs=self.build_args(positions, velocities, status))
         if m.features.meshes:
-            wp.launch(self._candidates, dim=m.capacity, device=m.device,
-                      inputs=[self.candidate_inputs(positions, status)])
+            wp.launch(self._candidates, dim=m.capacity, device=m.device, inputs=self.candidate_args(positions, status))
 
     def sort_grid(self, positions: wp.array, status: wp.array) -> None:
         """The first half of a rebuild: the hash grid at the current positions, and the points in its
@@ -364,32 +406,22 @@ class Contacts:
                   inputs=[self.grid.id, positions, self.cell_width_inv, *self.dims],
                   outputs=[self.cell_position, self.cell_particle, self.cell_first, status])
 
-    def build_inputs(self, positions: wp.array, velocities: wp.array, status: wp.array):
-        """The list build's inputs (``make_build_inputs``), packed once for each status word."""
-        key = (positions.ptr, velocities.ptr, status.ptr, self.cell_first.ptr)
-        if key not in self._build_inputs:
-            m = self.model
-            s = m.features.scalar
-            self._build_inputs[key] = pack(make_build_inputs(s), [
-                self.cell_position, self.cell_particle, self.cell_first, self.cell_width_inv, *self.dims, positions,
+    def build_args(self, positions: wp.array, velocities: wp.array, status: wp.array) -> list:
+        """The list build's arguments, in ``make_build_inputs``' field order."""
+        m = self.model
+        s = m.features.scalar
+        return [self.cell_position, self.cell_particle, self.cell_first, self.cell_width_inv, *self.dims, positions,
                 velocities, m.particle_radius, s(m.radius_max), s(self.skin), s(self.inv_dt), s(self.max_overlap),
                 self.capacity, self.neighbor_count, self.neighbor_partner, self.contact_history, self.contact_rolling,
-                self.position_at_build, status])
-        return self._build_inputs[key]
+                self.position_at_build, status]
 
-    def candidate_inputs(self, positions: wp.array, status: wp.array):
-        """The mesh broad phase's inputs (``meshes.make_candidate_inputs``), packed once for each status word."""
-        from .physics.meshes import make_candidate_inputs
-
-        key = (positions.ptr, status.ptr)
-        if key not in self._candidate_inputs:
-            m, wl = self.model, self.walls
-            s = m.features.scalar
-            self._candidate_inputs[key] = pack(make_candidate_inputs(s), [
-                m.particle_radius, m.mesh_id, m.mesh_first_triangle, m.mesh_vertices, m.mesh_triangles, s(self.skin),
+    def candidate_args(self, positions: wp.array, status: wp.array) -> list:
+        """The mesh broad phase's arguments, in ``meshes.make_candidate_inputs``' field order."""
+        m, wl = self.model, self.walls
+        s = m.features.scalar
+        return [m.particle_radius, m.mesh_id, m.mesh_first_triangle, m.mesh_vertices, m.mesh_triangles, s(self.skin),
                 positions, wl.rotation, wl.translation, m.num_planes, self.triangle_capacity, self.candidate_count,
-                self.candidate_triangle, self.position_in_mesh, status])
-        return self._candidate_inputs[key]
+                self.candidate_triangle, self.position_in_mesh, status]
 
     def listed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Host copies of the listed pairs: (mask (N,K) of the used slots, owner (P,), partner (P,)) in

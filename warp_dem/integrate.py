@@ -70,25 +70,58 @@ def make_integrate_body(scalar, rotation: bool = True, predict: bool = False, le
     own frame (where its candidate triangles were found). ``threaded``: the kick first folds in the
     reactions that threads before this one left for slot i (threads.py). Slot 0 does the once-a-step
     work (the step count, the walls' sums); a thread whose range lacks it has the loop do it."""
+    quat = wp.quatd if scalar == wp.float64 else wp.quat
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     IntegrateInputs = make_integrate_inputs(scalar)
     Span = make_span(vec3)
 
-    @wp.func
-    def integrate_body(i: int, io: IntegrateInputs, span: Span):
+    @wp.func(inline=True)
+    def integrate_body(
+        i: int,
+        particle_inv_mass: wp.array(dtype=scalar),  # (N,) 1/kg
+        particle_inv_inertia: wp.array(dtype=scalar),  # (N,) 1/(kg m^2)
+        gravity: wp.array(dtype=vec3),  # (1,) m/s^2 (an array: set_gravity changes it between steps)
+        wall_speed: wp.array(dtype=scalar),  # (1,) m/s, the fastest a mesh point moves (moving_meshes)
+        wall_rotation: wp.array(dtype=quat),  # (W,) the walls' poses (of the previous step here)
+        wall_translation: wp.array(dtype=vec3),  # (W,) m
+        num_planes: int,
+        position_in_mesh: wp.array(dtype=vec3),  # (N*M,) m, centres in each mesh's frame at the last build
+        kick_dt: scalar,  # s
+        drift_dt: scalar,  # s; 0 for a closing half kick
+        half_skin_sq: scalar,  # (skin/2)^2 [m^2]: moving further than this triggers a rebuild
+        predict_dt: scalar,  # dt/2: the predicted velocity is v + predict_dt a ("verlet_predicted")
+        position_at_build: wp.array(dtype=vec3),  # (N,) m
+        forces: wp.array(dtype=vec3),  # (N,) N; zeroed after a drift, ready for the next force pass
+        torques: wp.array(dtype=vec3),  # (N,) N m
+        positions: wp.array(dtype=vec3),  # (N,) m
+        velocities: wp.array(dtype=vec3),  # (N,) m/s
+        angular_velocities: wp.array(dtype=vec3),  # (N,) rad/s
+        orientations: wp.array(dtype=quat),  # (N,) unit quaternions
+        velocities_predicted: wp.array(dtype=vec3),  # (N,) m/s, written only when predicting
+        angular_velocities_predicted: wp.array(dtype=vec3),  # (N,) rad/s
+        domain_lower: vec3,  # m, the box a centre must stay in (leaving only)
+        domain_upper: vec3,  # m
+        outlet_lower: wp.array(dtype=vec3),  # (O,) m, boxes that remove a centre entering them
+        outlet_upper: wp.array(dtype=vec3),  # (O,) m
+        wall_force: wp.array(dtype=wp.vec3d),  # (2W,) N: the last force pass's loads [0, W) move into the sums
+        wall_torque: wp.array(dtype=wp.vec3d),  # (2W,) N m    [W, 2W), and start again from 0
+        num_walls: int,
+        status: wp.array(dtype=wp.int32),
+        span: Span,
+    ):
         zero = scalar(0.0)
-        if i == 0 and io.drift_dt > zero:  # (the thread that owns slot 0)
-            for k in range(io.num_walls):
-                io.wall_force[io.num_walls + k] = io.wall_force[io.num_walls + k] + io.wall_force[k]
-                io.wall_torque[io.num_walls + k] = io.wall_torque[io.num_walls + k] + io.wall_torque[k]
-                io.wall_force[k] = wp.vec3d(0.0, 0.0, 0.0)
-                io.wall_torque[k] = wp.vec3d(0.0, 0.0, 0.0)
-        if i >= io.status[dg.ACTIVE]:  # an inactive slot; thread 0 still counts the step
-            if i == 0 and io.drift_dt > zero:
-                io.status[dg.STEP] = io.status[dg.STEP] + 1
+        if i == 0 and drift_dt > zero:  # (the thread that owns slot 0)
+            for k in range(num_walls):
+                wall_force[num_walls + k] = wall_force[num_walls + k] + wall_force[k]
+                wall_torque[num_walls + k] = wall_torque[num_walls + k] + wall_torque[k]
+                wall_force[k] = wp.vec3d(0.0, 0.0, 0.0)
+                wall_torque[k] = wp.vec3d(0.0, 0.0, 0.0)
+        if i >= status[dg.ACTIVE]:  # an inactive slot; thread 0 still counts the step
+            if i == 0 and drift_dt > zero:
+                status[dg.STEP] = status[dg.STEP] + 1
             return
-        f = io.forces[i]
-        t = io.torques[i]
+        f = forces[i]
+        t = torques[i]
         if wp.static(threaded):  # the reactions of earlier threads' pairs, in thread order
             for k in range(span.thread):
                 r = k * span.slots + i
@@ -96,63 +129,63 @@ def make_integrate_body(scalar, rotation: bool = True, predict: bool = False, le
                 t = t + span.reaction_torque[r]
                 span.reaction_force[r] = vec3(zero, zero, zero)
                 span.reaction_torque[r] = vec3(zero, zero, zero)
-            if span.thread > 0 and io.drift_dt == zero:  # a closing kick: the next opening one reads them
-                io.forces[i] = f
-                io.torques[i] = t
-        a = f * io.particle_inv_mass[i] + io.gravity[0]
-        v = io.velocities[i] + io.kick_dt * a
-        io.velocities[i] = v
-        w = io.angular_velocities[i]
+            if span.thread > 0 and drift_dt == zero:  # a closing kick: the next opening one reads them
+                forces[i] = f
+                torques[i] = t
+        a = f * particle_inv_mass[i] + gravity[0]
+        v = velocities[i] + kick_dt * a
+        velocities[i] = v
+        w = angular_velocities[i]
         alpha = vec3(zero, zero, zero)
         if wp.static(rotation):
-            alpha = t * io.particle_inv_inertia[i]
-            w = w + io.kick_dt * alpha
-            io.angular_velocities[i] = w
-        if io.drift_dt > zero:
+            alpha = t * particle_inv_inertia[i]
+            w = w + kick_dt * alpha
+            angular_velocities[i] = w
+        if drift_dt > zero:
             if wp.static(predict):
-                io.velocities_predicted[i] = v + io.predict_dt * a
-                io.angular_velocities_predicted[i] = w + io.predict_dt * alpha
-            x = io.positions[i] + io.drift_dt * v
-            io.positions[i] = x
-            angle = wp.length(w) * io.drift_dt
+                velocities_predicted[i] = v + predict_dt * a
+                angular_velocities_predicted[i] = w + predict_dt * alpha
+            x = positions[i] + drift_dt * v
+            positions[i] = x
+            angle = wp.length(w) * drift_dt
             if angle > zero:
-                q = io.orientations[i]
+                q = orientations[i]
                 dq = wp.quat_from_axis_angle(wp.normalize(w), angle)
-                io.orientations[i] = wp.normalize(dq * q)
-            io.forces[i] = vec3(zero, zero, zero)
-            io.torques[i] = vec3(zero, zero, zero)
-            if wp.length_sq(x - io.position_at_build[i]) > io.half_skin_sq:
-                io.status[dg.REBUILD] = 1
+                orientations[i] = wp.normalize(dq * q)
+            forces[i] = vec3(zero, zero, zero)
+            torques[i] = vec3(zero, zero, zero)
+            if wp.length_sq(x - position_at_build[i]) > half_skin_sq:
+                status[dg.REBUILD] = 1
             if wp.static(moving_meshes):
                 # the poses are those of the previous step: a mesh point has moved up to wall_speed dt since
-                meshes = io.position_in_mesh.shape[0] // io.positions.shape[0]
-                lag = io.wall_speed[0] * io.drift_dt
+                meshes = position_in_mesh.shape[0] // positions.shape[0]
+                lag = wall_speed[0] * drift_dt
                 for m in range(meshes):
-                    k = io.num_planes + m
-                    p = wp.quat_rotate_inv(io.wall_rotation[k], x - io.wall_translation[k])
-                    moved = wp.length(p - io.position_in_mesh[i * meshes + m]) + lag
-                    if moved * moved > io.half_skin_sq:
-                        io.status[dg.REBUILD] = 1
+                    k = num_planes + m
+                    p = wp.quat_rotate_inv(wall_rotation[k], x - wall_translation[k])
+                    moved = wp.length(p - position_in_mesh[i * meshes + m]) + lag
+                    if moved * moved > half_skin_sq:
+                        status[dg.REBUILD] = 1
             if wp.static(leaving):
                 gone = bool(False)
                 for ax in range(3):
-                    if x[ax] < io.domain_lower[ax] or x[ax] > io.domain_upper[ax]:
+                    if x[ax] < domain_lower[ax] or x[ax] > domain_upper[ax]:
                         gone = True
-                for o in range(io.outlet_lower.shape[0]):
-                    lo = io.outlet_lower[o]
-                    hi = io.outlet_upper[o]
+                for o in range(outlet_lower.shape[0]):
+                    lo = outlet_lower[o]
+                    hi = outlet_upper[o]
                     if x[0] >= lo[0] and x[0] <= hi[0] and x[1] >= lo[1] and x[1] <= hi[1] and x[2] >= lo[2] and x[2] <= hi[2]:
                         gone = True
                 if gone:
-                    io.status[dg.LEAVING] = 1
+                    status[dg.LEAVING] = 1
             # one test of the sum: a NaN or inf in any component makes it non-finite (inf - inf is NaN),
             # and it costs a tenth of three vector tests (measured: 50 us a step at 10,000 spheres);
             # a finite sum can only overflow past 3e38, which is a blow-up too
             if not wp.isfinite(x + v + w):
-                wp.atomic_max(io.status, dg.NONFINITE_PARTICLE, i + 1)
-                wp.atomic_min(io.status, dg.ERROR_STEP, io.status[dg.STEP])
+                wp.atomic_max(status, dg.NONFINITE_PARTICLE, i + 1)
+                wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
             if i == 0:
-                io.status[dg.STEP] = io.status[dg.STEP] + 1
+                status[dg.STEP] = status[dg.STEP] + 1
 
     return integrate_body
 
@@ -161,12 +194,44 @@ def make_integrate_body(scalar, rotation: bool = True, predict: bool = False, le
 def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, leaving: bool = False,
                           moving_meshes: bool = False):
     """The kick-drift over every slot, one thread (``make_integrate_body``)."""
+    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
+    quat = wp.quatd if scalar == wp.float64 else wp.quat
     IntegrateInputs = make_integrate_inputs(scalar)
     Span = make_span(wp.vec3d if scalar == wp.float64 else wp.vec3)
     integrate_body = make_integrate_body(scalar, rotation, predict, leaving, moving_meshes)
 
     @wp.kernel(module="unique")
-    def integrate(io: IntegrateInputs):
-        integrate_body(wp.tid(), io, Span())
+    def integrate(
+        particle_inv_mass: wp.array(dtype=scalar),  # (N,) 1/kg
+        particle_inv_inertia: wp.array(dtype=scalar),  # (N,) 1/(kg m^2)
+        gravity: wp.array(dtype=vec3),  # (1,) m/s^2 (an array: set_gravity changes it between steps)
+        wall_speed: wp.array(dtype=scalar),  # (1,) m/s, the fastest a mesh point moves (moving_meshes)
+        wall_rotation: wp.array(dtype=quat),  # (W,) the walls' poses (of the previous step here)
+        wall_translation: wp.array(dtype=vec3),  # (W,) m
+        num_planes: int,
+        position_in_mesh: wp.array(dtype=vec3),  # (N*M,) m, centres in each mesh's frame at the last build
+        kick_dt: scalar,  # s
+        drift_dt: scalar,  # s; 0 for a closing half kick
+        half_skin_sq: scalar,  # (skin/2)^2 [m^2]: moving further than this triggers a rebuild
+        predict_dt: scalar,  # dt/2: the predicted velocity is v + predict_dt a ("verlet_predicted")
+        position_at_build: wp.array(dtype=vec3),  # (N,) m
+        forces: wp.array(dtype=vec3),  # (N,) N; zeroed after a drift, ready for the next force pass
+        torques: wp.array(dtype=vec3),  # (N,) N m
+        positions: wp.array(dtype=vec3),  # (N,) m
+        velocities: wp.array(dtype=vec3),  # (N,) m/s
+        angular_velocities: wp.array(dtype=vec3),  # (N,) rad/s
+        orientations: wp.array(dtype=quat),  # (N,) unit quaternions
+        velocities_predicted: wp.array(dtype=vec3),  # (N,) m/s, written only when predicting
+        angular_velocities_predicted: wp.array(dtype=vec3),  # (N,) rad/s
+        domain_lower: vec3,  # m, the box a centre must stay in (leaving only)
+        domain_upper: vec3,  # m
+        outlet_lower: wp.array(dtype=vec3),  # (O,) m, boxes that remove a centre entering them
+        outlet_upper: wp.array(dtype=vec3),  # (O,) m
+        wall_force: wp.array(dtype=wp.vec3d),  # (2W,) N: the last force pass's loads [0, W) move into the sums
+        wall_torque: wp.array(dtype=wp.vec3d),  # (2W,) N m    [W, 2W), and start again from 0
+        num_walls: int,
+        status: wp.array(dtype=wp.int32),
+    ):
+        integrate_body(wp.tid(), particle_inv_mass, particle_inv_inertia, gravity, wall_speed, wall_rotation, wall_translation, num_planes, position_in_mesh, kick_dt, drift_dt, half_skin_sq, predict_dt, position_at_build, forces, torques, positions, velocities, angular_velocities, orientations, velocities_predicted, angular_velocities_predicted, domain_lower, domain_upper, outlet_lower, outlet_upper, wall_force, wall_torque, num_walls, status, Span())
 
     return integrate

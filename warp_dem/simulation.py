@@ -19,13 +19,13 @@ from . import diagnostics as dg
 from . import population as pop
 from .contacts import Contacts, spatial_order
 from .inlets import with_inlet_spheres
-from .integrate import make_integrate_inputs, make_integrate_kernel
+from .integrate import make_integrate_kernel
 from .model import Model, check_precision, sphere_mass_inertia
 from .options import Options, threads_default
-from .physics.forces import make_force_kernel, make_pair_inputs
-from .physics.wall_contacts import make_wall_inputs, make_wall_pass_kernel
+from .physics.forces import make_force_kernel
+from .physics.wall_contacts import make_wall_pass_kernel
 from . import threads as th
-from .threads import ThreadedSteps, pack
+from .threads import ThreadedSteps
 from .physics.wall_motion import WallState
 from .scene import Scene
 from .state import State
@@ -239,14 +239,11 @@ class Simulation:
         opening, closing = (self.dt, 0.0) if euler else (0.5 * self.dt, 0.5 * self.dt)
         kicks = {"open": integrate_args(opening, self.dt), "mid": integrate_args(self.dt, self.dt),
                  "close": integrate_args(closing, 0.0)}
-        self._kicks = [pack(make_integrate_inputs(s), kicks[k]) for k in ("open", "mid", "close")]
-        self._pair_inputs = pack(make_pair_inputs(f), self._force_args)
-        self._wall_inputs = pack(make_wall_inputs(f), self._wall_args) if self._wall_pass is not None else None
         self._integrate_open, self._integrate_mid, self._integrate_close = (
-            self._recorded(self._integrate, [k]) for k in self._kicks)
-        self._force_cmds = [self._recorded(self._forces, [self._pair_inputs])]
+            self._recorded(self._integrate, kicks[k]) for k in ("open", "mid", "close"))
+        self._force_cmds = [self._recorded(self._forces, self._force_args)]
         if self._wall_pass is not None:
-            self._force_cmds.append(self._recorded(self._wall_pass, [self._wall_inputs]))
+            self._force_cmds.append(self._recorded(self._wall_pass, self._wall_args))
         if predicted:  # at t = 0 the dashpots see the initial velocities
             wp.copy(st.velocities_predicted, st.velocities)
             wp.copy(st.angular_velocities_predicted, st.angular_velocities)

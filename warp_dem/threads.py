@@ -121,6 +121,9 @@ def make_step_loop(features, predicted: bool, rotation: bool, leaving: bool):
                   opening: int, start_with_build: int, threads: int, status_all: wp.array(dtype=wp.int32),
                   arrivals: wp.array(dtype=wp.int32), rounds: wp.array(dtype=wp.int32),
                   progress: wp.array(dtype=wp.int32)):
+        # The stages are called with their inputs' fields, not the structs: a struct passed by value into a
+        # function once a slot costs a copy of all of it (1-3 KB; the kick-drift took 1.5x as long).
+        # The three kicks share every field but kick_dt and drift_dt.
         lo = span.first
         hi = span.end
         me = span.thread
@@ -139,36 +142,88 @@ def make_step_loop(features, predicted: bool, rotation: bool, leaving: bool):
                         turns_now[nw + k] = turns_now[nw + k] + turns_now[k]
                         walls_now[k] = wp.vec3d(0.0, 0.0, 0.0)
                         turns_now[k] = wp.vec3d(0.0, 0.0, 0.0)
-                for i in range(lo, hi):
-                    if s == 0 and opening == 1:
-                        kick(i, opening_kick, span)
-                    else:
-                        kick(i, kick_drift, span)
+                if s == 0 and opening == 1:
+                    for i in range(lo, hi):
+                        kick(i, kick_drift.particle_inv_mass, kick_drift.particle_inv_inertia, kick_drift.gravity,
+                            kick_drift.wall_speed, kick_drift.wall_rotation, kick_drift.wall_translation,
+                            kick_drift.num_planes, kick_drift.position_in_mesh, opening_kick.kick_dt,
+                            opening_kick.drift_dt, kick_drift.half_skin_sq, kick_drift.predict_dt,
+                            kick_drift.position_at_build, kick_drift.forces, kick_drift.torques, kick_drift.positions,
+                            kick_drift.velocities, kick_drift.angular_velocities, kick_drift.orientations,
+                            kick_drift.velocities_predicted, kick_drift.angular_velocities_predicted,
+                            kick_drift.domain_lower, kick_drift.domain_upper, kick_drift.outlet_lower,
+                            kick_drift.outlet_upper, kick_drift.wall_force, kick_drift.wall_torque,
+                            kick_drift.num_walls, kick_drift.status, span)
+                else:
+                    for i in range(lo, hi):
+                        kick(i, kick_drift.particle_inv_mass, kick_drift.particle_inv_inertia, kick_drift.gravity,
+                            kick_drift.wall_speed, kick_drift.wall_rotation, kick_drift.wall_translation,
+                            kick_drift.num_planes, kick_drift.position_in_mesh, kick_drift.kick_dt,
+                            kick_drift.drift_dt, kick_drift.half_skin_sq, kick_drift.predict_dt,
+                            kick_drift.position_at_build, kick_drift.forces, kick_drift.torques, kick_drift.positions,
+                            kick_drift.velocities, kick_drift.angular_velocities, kick_drift.orientations,
+                            kick_drift.velocities_predicted, kick_drift.angular_velocities_predicted,
+                            kick_drift.domain_lower, kick_drift.domain_upper, kick_drift.outlet_lower,
+                            kick_drift.outlet_upper, kick_drift.wall_force, kick_drift.wall_torque,
+                            kick_drift.num_walls, kick_drift.status, span)
                 meet(arrivals, rounds, me, threads)
                 if wp.static(moving):  # where the walls are at the new time, for the build and the forces
                     if me == 0:
                         for k in range(nw):
-                            pose(k, poses)
+                            pose(k, poses.linear_velocity, poses.angular_velocity, poses.origin_at_ref,
+                                poses.rotation_at_ref, poses.translation_at_ref, poses.times, poses.enabled,
+                                poses.plane_point_body, poses.plane_normal_body, poses.num_planes, poses.step,
+                                poses.step_slot, poses.dt, poses.rotation, poses.translation, poses.velocity,
+                                poses.spin, poses.origin, poses.plane_point, poses.plane_normal)
                     meet(arrivals, rounds, me, threads)
                 for t in range(threads):
                     if status_all[t * dg.SIZE + dg.REBUILD] != 0:
                         progress[me] = s
                         return
             else:
-                for i in range(lo, hi):
-                    build(i, lists, -1)  # (the host has cleared the flag and counted the build)
+                for i in range(lo, hi):  # (the host has cleared the flag and counted the build: first = -1)
+                    build(i, lists.cell_position, lists.cell_particle, lists.cell_first, lists.cell_width_inv,
+                        lists.dim_x, lists.dim_y, lists.dim_z, lists.positions, lists.velocities,
+                        lists.particle_radius, lists.radius_max, lists.skin, lists.inv_dt, lists.max_overlap,
+                        lists.capacity, lists.neighbor_count, lists.neighbor_partner, lists.contact_history,
+                        lists.contact_rolling, lists.position_at_build, lists.status, -1)
                     if wp.static(meshes):
-                        candidates(i, mesh)
+                        candidates(i, mesh.particle_radius, mesh.mesh_id, mesh.mesh_first_triangle,
+                            mesh.mesh_vertices, mesh.mesh_triangles, mesh.skin, mesh.positions, mesh.wall_rotation,
+                            mesh.wall_translation, mesh.num_planes, mesh.capacity, mesh.candidate_count,
+                            mesh.candidate_triangle, mesh.position_in_mesh, mesh.status)
                 rebuilt = 0
             for i in range(lo, hi):
-                pairs(i, pair, span)
+                pairs(i, pair.particle_radius, pair.particle_mass, pair.particle_material, pair.pair_constants,
+                    pair.num_materials, pair.v_ref, pair.dt, pair.max_overlap, pair.positions, pair.velocities,
+                    pair.angular_velocities, pair.velocities_predicted, pair.angular_velocities_predicted,
+                    pair.neighbor_count, pair.neighbor_partner, pair.capacity, pair.contact_history,
+                    pair.contact_rolling, pair.forces, pair.torques, pair.status, span)
                 if wp.static(walls):
-                    wall_stage(i, wall)
+                    wall_stage(i, wall.particle_radius, wall.particle_mass, wall.particle_material,
+                        wall.wall_constants, wall.num_planes, wall.num_walls, wall.mesh_vertices, wall.mesh_triangles,
+                        wall.triangle_group, wall.triangle_wall, wall.v_ref, wall.dt, wall.max_overlap,
+                        wall.triangle_capacity, wall.plane_point, wall.plane_normal, wall.wall_rotation,
+                        wall.wall_translation, wall.wall_enabled, wall.wall_velocity, wall.wall_angular_velocity,
+                        wall.wall_origin, wall.wall_surface_velocity, wall.positions, wall.velocities,
+                        wall.angular_velocities, wall.velocities_predicted, wall.angular_velocities_predicted,
+                        wall.candidate_count, wall.candidate_triangle, wall.record_count, wall.record_wall,
+                        wall.record_key, wall.record_normal, wall.record_overlap, wall.wall_slots, wall.wall_key,
+                        wall.wall_history, wall.wall_rolling, wall.forces, wall.torques, wall.wall_force,
+                        wall.wall_torque, wall.wall_work, wall.status)
             meet(arrivals, rounds, me, threads)
             s += 1
         if steps > 0:
             for i in range(lo, hi):
-                kick(i, closing_kick, span)
+                kick(i, kick_drift.particle_inv_mass, kick_drift.particle_inv_inertia, kick_drift.gravity,
+                    kick_drift.wall_speed, kick_drift.wall_rotation, kick_drift.wall_translation,
+                    kick_drift.num_planes, kick_drift.position_in_mesh, closing_kick.kick_dt, closing_kick.drift_dt,
+                    kick_drift.half_skin_sq, kick_drift.predict_dt, kick_drift.position_at_build, kick_drift.forces,
+                    kick_drift.torques, kick_drift.positions, kick_drift.velocities, kick_drift.angular_velocities,
+                    kick_drift.orientations, kick_drift.velocities_predicted, kick_drift.angular_velocities_predicted,
+                    kick_drift.domain_lower, kick_drift.domain_upper, kick_drift.outlet_lower,
+                    kick_drift.outlet_upper, kick_drift.wall_force, kick_drift.wall_torque, kick_drift.num_walls,
+                    kick_drift.status, span)
         progress[me] = steps
 
     return step_loop
@@ -206,6 +261,7 @@ class ThreadedSteps:
     def __init__(self, sim, threads: int, inputs: dict):
         from concurrent.futures import ThreadPoolExecutor
 
+        from .contacts import make_build_inputs
         from .integrate import make_integrate_inputs
         from .physics.forces import make_pair_inputs
         from .physics.meshes import make_candidate_inputs
@@ -238,10 +294,10 @@ class ThreadedSteps:
                     own[kick].wall_force, own[kick].wall_torque = force, torque
                 if inputs["wall"] is not None:
                     own["wall"].wall_force, own["wall"].wall_torque, own["wall"].wall_work = force, torque, work
-            own["lists"] = c.build_inputs(st.positions, st.velocities, word)
-            own["mesh"] = (c.candidate_inputs(st.positions, word) if f.meshes
+            own["lists"] = pack(make_build_inputs(f.scalar), c.build_args(st.positions, st.velocities, word))
+            own["mesh"] = (pack(make_candidate_inputs(f.scalar), c.candidate_args(st.positions, word)) if f.meshes
                            else make_candidate_inputs(f.scalar)())
-            own["poses"] = (wl.pose_inputs(word, dg.STEP) if f.moving_walls and t == 0
+            own["poses"] = (pack(make_pose_inputs(f.scalar), wl.pose_args(word, dg.STEP)) if f.moving_walls and t == 0
                             else make_pose_inputs(f.scalar)())
             self.per_thread.append(own)
         self.pool = ThreadPoolExecutor(T, thread_name_prefix="warp_dem-step") if T > 1 else None

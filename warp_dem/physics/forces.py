@@ -94,6 +94,7 @@ def make_pair_body(features: Features, predicted: bool = False, threaded: bool =
     """``pair_body(i, io, span)``: the pair law over slot i's half list, i's sums and its partners'
     reactions. ``predicted``: the dashpots see the predicted full-step velocities ("verlet_predicted");
     ``threaded``: reactions on slots beyond the thread's range go to its buffer (``make_reaction``)."""
+    pvec = features.pair_constants
     scalar, vec3 = features.scalar, features.vec3
     PairInputs = make_pair_inputs(features)
     Span = make_span(vec3)
@@ -106,26 +107,50 @@ def make_pair_body(features: Features, predicted: bool = False, threaded: bool =
     rolling_law = make_rolling_law(scalar, features.rolling or "cdt")
     particle_motion = make_particle_motion(vec3, predicted)
 
-    @wp.func
-    def pair_body(i: int, io: PairInputs, span: Span):
-        if i >= io.status[dg.ACTIVE]:  # an inactive slot (capacity not in use): no particle, no pairs
+    @wp.func(inline=True)
+    def pair_body(
+        i: int,
+        particle_radius: wp.array(dtype=scalar),  # (N,) m
+        particle_mass: wp.array(dtype=scalar),  # (N,) kg
+        particle_material: wp.array(dtype=wp.int32),  # (N,)
+        pair_constants: wp.array(dtype=pvec),  # (M*M,) PairConstants of each pair of materials
+        num_materials: int,
+        v_ref: scalar,  # m/s, reference speed of the viscous damping form
+        dt: scalar,  # s
+        max_overlap: scalar,  # allowed overlap / smaller radius before the run is stopped
+        positions: wp.array(dtype=vec3),  # (N,) m
+        velocities: wp.array(dtype=vec3),  # (N,) m/s
+        angular_velocities: wp.array(dtype=vec3),  # (N,) rad/s
+        velocities_predicted: wp.array(dtype=vec3),  # (N,) m/s, seen by the dashpots ("verlet_predicted")
+        angular_velocities_predicted: wp.array(dtype=vec3),  # (N,) rad/s
+        neighbor_count: wp.array(dtype=wp.int32),  # (N,)
+        neighbor_partner: wp.array(dtype=wp.int32),  # (N*K,)
+        capacity: int,  # K
+        contact_history: wp.array(dtype=vec3),  # (N*K,) m, updated in place
+        contact_rolling: wp.array(dtype=vec3),  # (N*K,) N m, rolling springs (length 1 when unused)
+        forces: wp.array(dtype=vec3),  # (N,) N, accumulated
+        torques: wp.array(dtype=vec3),  # (N,) N m, accumulated
+        status: wp.array(dtype=wp.int32),
+        span: Span,
+    ):
+        if i >= status[dg.ACTIVE]:  # an inactive slot (capacity not in use): no particle, no pairs
             return
         zero = scalar(0.0)
         xi_zero = vec3(zero, zero, zero)
-        x = io.positions[i]
-        v, w, v_d, w_d = particle_motion(i, io.velocities, io.angular_velocities, io.velocities_predicted,
-                                         io.angular_velocities_predicted)
-        ri = io.particle_radius[i]
-        mi = io.particle_mass[i]
-        row = io.particle_material[i] * io.num_materials
-        c = io.pair_constants[0]  # the only row of a one-material scene
+        x = positions[i]
+        v, w, v_d, w_d = particle_motion(i, velocities, angular_velocities, velocities_predicted,
+                                         angular_velocities_predicted)
+        ri = particle_radius[i]
+        mi = particle_mass[i]
+        row = particle_material[i] * num_materials
+        c = pair_constants[0]  # the only row of a one-material scene
         f_i = vec3(zero, zero, zero)
         t_i = vec3(zero, zero, zero)
-        base = i * io.capacity
-        for k in range(wp.min(io.neighbor_count[i], io.capacity)):
-            j = io.neighbor_partner[base + k]
-            d = io.positions[j] - x
-            rj = io.particle_radius[j]
+        base = i * capacity
+        for k in range(wp.min(neighbor_count[i], capacity)):
+            j = neighbor_partner[base + k]
+            d = positions[j] - x
+            rj = particle_radius[j]
             reach = ri + rj
             dist_sq = wp.length_sq(d)
             if dist_sq >= reach * reach or dist_sq <= zero:
@@ -133,38 +158,38 @@ def make_pair_body(features: Features, predicted: bool = False, threaded: bool =
                 # Coincident centres (no normal to push along) are rejected when the simulation is built;
                 # later, a pair can only get there through a deep overlap or a tunnelling step, both stops
                 if wp.static(friction):
-                    if wp.length_sq(io.contact_history[base + k]) > zero:
-                        io.contact_history[base + k] = xi_zero
+                    if wp.length_sq(contact_history[base + k]) > zero:
+                        contact_history[base + k] = xi_zero
                 if wp.static(spring):
-                    if wp.length_sq(io.contact_rolling[base + k]) > zero:
-                        io.contact_rolling[base + k] = xi_zero
+                    if wp.length_sq(contact_rolling[base + k]) > zero:
+                        contact_rolling[base + k] = xi_zero
                 continue
             dist = wp.sqrt(dist_sq)
             overlap = reach - dist
             n = d / dist
-            if overlap > io.max_overlap * wp.min(ri, rj):
-                wp.atomic_max(io.status, dg.OVERLAP_PARTICLE, i + 1)
-                wp.atomic_min(io.status, dg.ERROR_STEP, io.status[dg.STEP])
-            mj = io.particle_mass[j]
+            if overlap > max_overlap * wp.min(ri, rj):
+                wp.atomic_max(status, dg.OVERLAP_PARTICLE, i + 1)
+                wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
+            mj = particle_mass[j]
             if wp.static(not single):
-                c = io.pair_constants[row + io.particle_material[j]]
-            v_c = v - io.velocities[j]
+                c = pair_constants[row + particle_material[j]]
+            v_c = v - velocities[j]
             # lever arms to the contact point, mid-way through the overlap (as LAMMPS and YADE): the
             # contact velocity of two spheres turning rigidly together is then exactly zero, and the
             # contact torques conserve angular momentum exactly
             arm_i = ri - scalar(0.5) * overlap
             arm_j = rj - scalar(0.5) * overlap
-            w_j = io.angular_velocities[j]
+            w_j = angular_velocities[j]
             if wp.static(friction):
                 v_c = v_c + wp.cross(arm_i * w + arm_j * w_j, n)
             v_cd = v_c
             if wp.static(predicted):
-                v_cd = v_d - io.velocities_predicted[j]
+                v_cd = v_d - velocities_predicted[j]
                 if wp.static(friction):
-                    v_cd = v_cd + wp.cross(arm_i * w_d + arm_j * io.angular_velocities_predicted[j], n)
+                    v_cd = v_cd + wp.cross(arm_i * w_d + arm_j * angular_velocities_predicted[j], n)
             xi_old = xi_zero
             if wp.static(friction):
-                xi_old = io.contact_history[base + k]
+                xi_old = contact_history[base + k]
             g = geometry()
             g.normal = n
             g.overlap = overlap
@@ -174,30 +199,30 @@ def make_pair_body(features: Features, predicted: bool = False, threaded: bool =
             g.m_eff = mi * mj / (mi + mj)
             g.twist = zero
             if wp.static(friction):  # the pair's mean spin about n turns the spring with it
-                g.twist = scalar(0.5) * wp.dot(w + w_j, n) * io.dt
-            f_n, f_t, xi = contact_law(g, c, xi_old, io.v_ref, io.dt)
+                g.twist = scalar(0.5) * wp.dot(w + w_j, n) * dt
+            f_n, f_t, xi = contact_law(g, c, xi_old, v_ref, dt)
             if wp.static(friction):
-                io.contact_history[base + k] = xi
+                contact_history[base + k] = xi
             f = f_t - f_n * n
             f_i = f_i + f
-            react(io.forces, span.reaction_force, span, j, -f)
+            react(forces, span.reaction_force, span, j, -f)
             if wp.static(friction):
                 tn = wp.cross(n, f_t)
                 t_i = t_i + arm_i * tn
-                react(io.torques, span.reaction_torque, span, j, arm_j * tn)
+                react(torques, span.reaction_torque, span, j, arm_j * tn)
             if wp.static(rolling):
                 m_old = xi_zero
                 if wp.static(spring):
-                    m_old = io.contact_rolling[base + k]
+                    m_old = contact_rolling[base + k]
                 m_r, m_hist = rolling_law(n, overlap, w - w_j, m_old, ri * rj / (ri + rj), c.shear,
-                                          f_n, c.rolling_friction, io.dt)
+                                          f_n, c.rolling_friction, dt)
                 if wp.static(spring):
-                    io.contact_rolling[base + k] = m_hist
+                    contact_rolling[base + k] = m_hist
                 t_i = t_i + m_r
-                react(io.torques, span.reaction_torque, span, j, -m_r)
-        wp.atomic_add(io.forces, i, f_i)
+                react(torques, span.reaction_torque, span, j, -m_r)
+        wp.atomic_add(forces, i, f_i)
         if wp.static(friction or rolling):
-            wp.atomic_add(io.torques, i, t_i)
+            wp.atomic_add(torques, i, t_i)
 
     return pair_body
 
@@ -205,12 +230,35 @@ def make_pair_body(features: Features, predicted: bool = False, threaded: bool =
 @functools.cache
 def make_force_kernel(features: Features, predicted: bool = False):
     """The pair pass over every slot, one thread (``make_pair_body``)."""
+    scalar, vec3, pvec = features.scalar, features.vec3, features.pair_constants
     PairInputs = make_pair_inputs(features)
     Span = make_span(features.vec3)
     pair_body = make_pair_body(features, predicted)
 
     @wp.kernel(module="unique")
-    def contact_forces(io: PairInputs):
-        pair_body(wp.tid(), io, Span())
+    def contact_forces(
+        particle_radius: wp.array(dtype=scalar),  # (N,) m
+        particle_mass: wp.array(dtype=scalar),  # (N,) kg
+        particle_material: wp.array(dtype=wp.int32),  # (N,)
+        pair_constants: wp.array(dtype=pvec),  # (M*M,) PairConstants of each pair of materials
+        num_materials: int,
+        v_ref: scalar,  # m/s, reference speed of the viscous damping form
+        dt: scalar,  # s
+        max_overlap: scalar,  # allowed overlap / smaller radius before the run is stopped
+        positions: wp.array(dtype=vec3),  # (N,) m
+        velocities: wp.array(dtype=vec3),  # (N,) m/s
+        angular_velocities: wp.array(dtype=vec3),  # (N,) rad/s
+        velocities_predicted: wp.array(dtype=vec3),  # (N,) m/s, seen by the dashpots ("verlet_predicted")
+        angular_velocities_predicted: wp.array(dtype=vec3),  # (N,) rad/s
+        neighbor_count: wp.array(dtype=wp.int32),  # (N,)
+        neighbor_partner: wp.array(dtype=wp.int32),  # (N*K,)
+        capacity: int,  # K
+        contact_history: wp.array(dtype=vec3),  # (N*K,) m, updated in place
+        contact_rolling: wp.array(dtype=vec3),  # (N*K,) N m, rolling springs (length 1 when unused)
+        forces: wp.array(dtype=vec3),  # (N,) N, accumulated
+        torques: wp.array(dtype=vec3),  # (N,) N m, accumulated
+        status: wp.array(dtype=wp.int32),
+    ):
+        pair_body(wp.tid(), particle_radius, particle_mass, particle_material, pair_constants, num_materials, v_ref, dt, max_overlap, positions, velocities, angular_velocities, velocities_predicted, angular_velocities_predicted, neighbor_count, neighbor_partner, capacity, contact_history, contact_rolling, forces, torques, status, Span())
 
     return contact_forces

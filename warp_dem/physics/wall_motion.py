@@ -16,7 +16,6 @@ import functools
 import numpy as np
 import warp as wp
 
-from ..threads import pack
 
 
 @functools.cache
@@ -60,38 +59,62 @@ def make_pose_body(scalar):
     quat = wp.quatd if scalar == wp.float64 else wp.quat
     PoseInputs = make_pose_inputs(scalar)
 
-    @wp.func
-    def pose_body(k: int, io: PoseInputs):
-        t = wp.float64(io.step[io.step_slot]) * io.dt
-        tt = io.times[k]
+    @wp.func(inline=True)
+    def pose_body(
+        k: int,
+        # Motion (W,): from set_wall
+        linear_velocity: wp.array(dtype=vec3),  # m/s
+        angular_velocity: wp.array(dtype=vec3),  # rad/s
+        origin_at_ref: wp.array(dtype=vec3),  # m, the rotation's origin at t_ref
+        rotation_at_ref: wp.array(dtype=quat),  # body -> world at t_ref
+        translation_at_ref: wp.array(dtype=vec3),  # m
+        times: wp.array(dtype=wp.vec3d),  # (t_ref, start, stop) s
+        enabled: wp.array(dtype=wp.int32),
+        plane_point_body: wp.array(dtype=vec3),  # (P,) m
+        plane_normal_body: wp.array(dtype=vec3),  # (P,)
+        num_planes: int,
+        step: wp.array(dtype=wp.int32),  # the status word; [STEP] steps taken
+        step_slot: int,
+        dt: wp.float64,  # s
+        # Out (W,):
+        rotation: wp.array(dtype=quat),
+        translation: wp.array(dtype=vec3),
+        velocity: wp.array(dtype=vec3),  # m/s of the origin now (0 outside [start, stop])
+        spin: wp.array(dtype=vec3),  # rad/s now
+        origin: wp.array(dtype=vec3),  # m, the rotation's origin now
+        plane_point: wp.array(dtype=vec3),  # (P,) m, world
+        plane_normal: wp.array(dtype=vec3),  # (P,)
+    ):
+        t = wp.float64(step[step_slot]) * dt
+        tt = times[k]
         begin = wp.max(tt[0], tt[1])
         tau = wp.max(wp.min(t, tt[2]) - begin, wp.float64(0.0))
-        v = io.linear_velocity[k]
-        om = io.angular_velocity[k]
+        v = linear_velocity[k]
+        om = angular_velocity[k]
         angle = wp.length(om) * scalar(tau)
         r = quat(scalar(0.0), scalar(0.0), scalar(0.0), scalar(1.0))
         if angle > scalar(0.0):
             r = wp.quat_from_axis_angle(wp.normalize(om), angle)
-        o = io.origin_at_ref[k] + v * scalar(tau)
-        q = r * io.rotation_at_ref[k]
-        tr = wp.quat_rotate(r, io.translation_at_ref[k] - io.origin_at_ref[k]) + o
-        io.rotation[k] = q
-        io.translation[k] = tr
-        io.origin[k] = o
+        o = origin_at_ref[k] + v * scalar(tau)
+        q = r * rotation_at_ref[k]
+        tr = wp.quat_rotate(r, translation_at_ref[k] - origin_at_ref[k]) + o
+        rotation[k] = q
+        translation[k] = tr
+        origin[k] = o
         zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
         if t >= begin and t <= tt[2]:
-            io.velocity[k] = v
-            io.spin[k] = om
+            velocity[k] = v
+            spin[k] = om
         else:
-            io.velocity[k] = zero
-            io.spin[k] = zero
-        if k < io.num_planes:
-            nrm = wp.quat_rotate(q, io.plane_normal_body[k])
-            pt = wp.quat_rotate(q, io.plane_point_body[k]) + tr
-            if io.enabled[k] == 0:  # switched off: so far behind the sphere that nothing touches it
+            velocity[k] = zero
+            spin[k] = zero
+        if k < num_planes:
+            nrm = wp.quat_rotate(q, plane_normal_body[k])
+            pt = wp.quat_rotate(q, plane_point_body[k]) + tr
+            if enabled[k] == 0:  # switched off: so far behind the sphere that nothing touches it
                 pt = pt - scalar(1e30) * nrm
-            io.plane_point[k] = pt
-            io.plane_normal[k] = nrm
+            plane_point[k] = pt
+            plane_normal[k] = nrm
 
     return pose_body
 
@@ -99,12 +122,37 @@ def make_pose_body(scalar):
 @functools.cache
 def make_pose_kernel(scalar):
     """The pose stage over every wall (``make_pose_body``)."""
+    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
+    quat = wp.quatd if scalar == wp.float64 else wp.quat
     PoseInputs = make_pose_inputs(scalar)
     pose_body = make_pose_body(scalar)
 
     @wp.kernel(module="unique")
-    def wall_pose(io: PoseInputs):
-        pose_body(wp.tid(), io)
+    def wall_pose(
+        # Motion (W,): from set_wall
+        linear_velocity: wp.array(dtype=vec3),  # m/s
+        angular_velocity: wp.array(dtype=vec3),  # rad/s
+        origin_at_ref: wp.array(dtype=vec3),  # m, the rotation's origin at t_ref
+        rotation_at_ref: wp.array(dtype=quat),  # body -> world at t_ref
+        translation_at_ref: wp.array(dtype=vec3),  # m
+        times: wp.array(dtype=wp.vec3d),  # (t_ref, start, stop) s
+        enabled: wp.array(dtype=wp.int32),
+        plane_point_body: wp.array(dtype=vec3),  # (P,) m
+        plane_normal_body: wp.array(dtype=vec3),  # (P,)
+        num_planes: int,
+        step: wp.array(dtype=wp.int32),  # the status word; [STEP] steps taken
+        step_slot: int,
+        dt: wp.float64,  # s
+        # Out (W,):
+        rotation: wp.array(dtype=quat),
+        translation: wp.array(dtype=vec3),
+        velocity: wp.array(dtype=vec3),  # m/s of the origin now (0 outside [start, stop])
+        spin: wp.array(dtype=vec3),  # rad/s now
+        origin: wp.array(dtype=vec3),  # m, the rotation's origin now
+        plane_point: wp.array(dtype=vec3),  # (P,) m, world
+        plane_normal: wp.array(dtype=vec3),  # (P,)
+    ):
+        pose_body(wp.tid(), linear_velocity, angular_velocity, origin_at_ref, rotation_at_ref, translation_at_ref, times, enabled, plane_point_body, plane_normal_body, num_planes, step, step_slot, dt, rotation, translation, velocity, spin, origin, plane_point, plane_normal)
 
     return wall_pose
 
@@ -195,7 +243,6 @@ class WallState:
         self.gravity = wp.array(np.asarray([gravity], dtype=np_s), dtype=vec3, device=dev)  # (1,) m/s^2
         self.speed = wp.zeros(1, dtype=f.scalar, device=dev)  # (1,) m/s, the fastest a mesh point can move
         self._kernel = make_pose_kernel(f.scalar) if f.moving_walls else None  # walls at rest stay put
-        self._pose_inputs = {}
         self._update_speed()
 
     def _update_speed(self) -> None:
@@ -215,19 +262,15 @@ class WallState:
         if self._kernel is None:
             return
         m = self.model
-        wp.launch(self._kernel, dim=max(m.num_walls, 1), device=m.device, inputs=[self.pose_inputs(status, step_slot)])
+        wp.launch(self._kernel, dim=max(m.num_walls, 1), device=m.device, inputs=self.pose_args(status, step_slot))
 
-    def pose_inputs(self, status, step_slot: int):
-        """The pose stage's inputs (``make_pose_inputs``), packed once for each status word."""
-        key = (status.ptr, int(step_slot))
-        if key not in self._pose_inputs:
-            m = self.model
-            self._pose_inputs[key] = pack(make_pose_inputs(m.features.scalar), [
-                self.linear_velocity, self.angular_velocity, self.origin_at_ref, self.rotation_at_ref,
+    def pose_args(self, status, step_slot: int) -> list:
+        """The pose stage's arguments, in ``make_pose_inputs``' field order."""
+        m = self.model
+        return [self.linear_velocity, self.angular_velocity, self.origin_at_ref, self.rotation_at_ref,
                 self.translation_at_ref, self.times, self.enabled, m.plane_point_body, m.plane_normal_body,
                 m.num_planes, status, int(step_slot), wp.float64(self.dt), self.rotation, self.translation,
-                self.velocity, self.spin, self.origin, self.plane_point, self.plane_normal])
-        return self._pose_inputs[key]
+                self.velocity, self.spin, self.origin, self.plane_point, self.plane_normal]
 
     def set_motion(self, k: int, motion, t: float) -> None:
         """Wall k (internal index) follows ``motion`` from where it is at time ``t``."""
