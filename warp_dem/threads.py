@@ -48,14 +48,6 @@ def make_span(vec3):
     return Span
 
 
-def single_span(vec3, slots: int, device):
-    """The span of a plain launch over all ``slots`` (no reaction buffers: nothing is beyond it)."""
-    span = make_span(vec3)()
-    span.thread, span.first, span.end, span.slots = 0, 0, int(slots), int(slots)
-    span.reaction_force = span.reaction_torque = wp.zeros(1, dtype=vec3, device=device)
-    return span
-
-
 def pack(struct_type, values):
     """An instance of a stage's inputs struct (``make_*_inputs``) from its field values, in field order."""
     names = list(struct_type.vars)
@@ -301,8 +293,18 @@ class ThreadedSteps:
                             else make_pose_inputs(f.scalar)())
             self.per_thread.append(own)
         self.pool = ThreadPoolExecutor(T, thread_name_prefix="warp_dem-step") if T > 1 else None
-        self._span = make_span(f.vec3)
-        self._launch(0, 0, 1, 0, [(0, 0)] * T)  # compiles and loads the loop (no steps, no slots)
+        # each thread's launch, its arguments packed once; a run changes only its span and step counts
+        self.spans = [make_span(f.vec3)() for _ in range(T)]
+        for t, span in enumerate(self.spans):
+            span.thread, span.slots = t, n
+            span.reaction_force, span.reaction_torque = self.reaction_force, self.reaction_torque
+        self.launches = [wp.launch(self.kernel, dim=1, device=dev, record_cmd=True,
+                                   inputs=[own["open"], own["mid"], own["close"], own["pair"], own["wall"], own["lists"],
+                                           own["mesh"], own["poses"], span, 0, 0, 1, T, self.status_all, self.arrivals,
+                                           self.rounds, self.progress])
+                         for own, span in zip(self.per_thread, self.spans)]
+        self._set(0, 0, 1, [(0, 0)] * T)
+        self.launches[0].launch()  # compiles and loads the loop (no steps, no slots)
         self.ranges = self._ranges()  # (lo, hi) of each thread's slots, as of the last launch
 
     def _ranges(self) -> list[tuple[int, int]]:
@@ -321,15 +323,13 @@ class ThreadedSteps:
         edges.append(a)
         return [(edges[t], edges[t + 1]) for t in range(self.threads)]
 
-    def _launch(self, steps: int, opening: int, start_with_build: int, thread: int, ranges) -> None:
-        own, (lo, hi) = self.per_thread[thread], ranges[thread]
-        span = self._span()
-        span.thread, span.first, span.end, span.slots = thread, lo, hi, self.sim.model.capacity
-        span.reaction_force, span.reaction_torque = self.reaction_force, self.reaction_torque
-        wp.launch(self.kernel, dim=1, device=self.sim.device,
-                  inputs=[own["open"], own["mid"], own["close"], own["pair"], own["wall"], own["lists"], own["mesh"],
-                          own["poses"], span, steps, opening, start_with_build, self.threads, self.status_all,
-                          self.arrivals, self.rounds, self.progress])
+    def _set(self, steps: int, opening: int, start_with_build: int, ranges) -> None:
+        for launch, span, (lo, hi) in zip(self.launches, self.spans, ranges):
+            span.first, span.end = lo, hi
+            launch.set_param_by_name("span", span)
+            launch.set_param_by_name("steps", steps)
+            launch.set_param_by_name("opening", opening)
+            launch.set_param_by_name("start_with_build", start_with_build)
 
     def _run(self, steps: int, opening: int, start_with_build: int) -> int:
         ranges = self.ranges = self._ranges()
@@ -338,7 +338,8 @@ class ThreadedSteps:
             word.numpy()[:] = main
         self.arrivals.zero_()
         self.rounds.zero_()
-        jobs = [self.pool.submit(self._launch, steps, opening, start_with_build, t, ranges) for t in range(self.threads)]
+        self._set(steps, opening, start_with_build, ranges)
+        jobs = [self.pool.submit(launch.launch) for launch in self.launches]
         for job in jobs:
             job.result()
         merge(self.status_all.numpy().reshape(self.threads, dg.SIZE), main)
