@@ -25,6 +25,7 @@ import warp as wp
 
 from . import diagnostics as dg
 from .model import Model
+from .threads import stage_inputs
 
 
 @wp.func
@@ -107,34 +108,8 @@ def _cell_index(x: Any, inv: Any, dim_x: int, dim_y: int, dim_z: int):
 
 @functools.cache
 def make_build_inputs(scalar):
-    """The arrays and constants the list build reads and writes (a struct)."""
-    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
-
-    @wp.struct
-    class BuildInputs:
-        cell_position: wp.array(dtype=vec3)  # (N,) m, in the grid's sorted order
-        cell_particle: wp.array(dtype=wp.int32)  # (N,)
-        cell_first: wp.array(dtype=wp.int32)  # (C+1,)
-        cell_width_inv: scalar  # 1/m
-        dim_x: int
-        dim_y: int
-        dim_z: int
-        positions: wp.array(dtype=vec3)  # (N,) m
-        velocities: wp.array(dtype=vec3)  # (N,) m/s
-        particle_radius: wp.array(dtype=scalar)  # (N,) m
-        radius_max: scalar  # m
-        skin: scalar  # m
-        inv_dt: scalar  # 1/s
-        max_overlap: scalar  # a pair may close by this fraction of the smaller radius per step
-        capacity: int  # K, slots per particle
-        neighbor_count: wp.array(dtype=wp.int32)  # (N,) updated in place
-        neighbor_partner: wp.array(dtype=wp.int32)  # (N*K,)
-        contact_history: wp.array(dtype=vec3)  # (N*K,) m, tangential springs
-        contact_rolling: wp.array(dtype=vec3)  # (N*K,) N m, rolling springs (length 1 when unused)
-        position_at_build: wp.array(dtype=vec3)  # (N,) m
-        status: wp.array(dtype=wp.int32)
-
-    return BuildInputs
+    """The parameters of the list build after the slot index, as a struct (``threads.stage_inputs``)."""
+    return stage_inputs(make_build_body(scalar), "BuildInputs")
 
 
 @functools.cache
@@ -143,7 +118,6 @@ def make_build_body(scalar, history: bool = True, rolling_history: bool = False)
     slot of the calling thread's range, which clears the rebuild flag and counts the build in its
     status word (0 on one thread)."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
-    BuildInputs = make_build_inputs(scalar)
 
     @wp.func(inline=True)
     def build_body(
@@ -265,7 +239,6 @@ def make_build_body(scalar, history: bool = True, rolling_history: bool = False)
 def make_build_kernel(scalar, history: bool = True, rolling_history: bool = False):
     """The list build over every slot, one thread (``make_build_body``)."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
-    BuildInputs = make_build_inputs(scalar)
     build_body = make_build_body(scalar, history, rolling_history)
 
     @wp.kernel(module="unique")

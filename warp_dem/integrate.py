@@ -16,48 +16,13 @@ import functools
 import warp as wp
 
 from . import diagnostics as dg
-from .threads import make_span
+from .threads import make_span, stage_inputs
 
 
 @functools.cache
 def make_integrate_inputs(scalar):
-    """The arrays and constants the kick-drift reads and writes (a struct; one per kind of kick)."""
-    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
-    quat = wp.quatd if scalar == wp.float64 else wp.quat
-
-    @wp.struct
-    class IntegrateInputs:
-        particle_inv_mass: wp.array(dtype=scalar)  # (N,) 1/kg
-        particle_inv_inertia: wp.array(dtype=scalar)  # (N,) 1/(kg m^2)
-        gravity: wp.array(dtype=vec3)  # (1,) m/s^2 (an array: set_gravity changes it between steps)
-        wall_speed: wp.array(dtype=scalar)  # (1,) m/s, the fastest a mesh point moves (moving_meshes)
-        wall_rotation: wp.array(dtype=quat)  # (W,) the walls' poses (of the previous step here)
-        wall_translation: wp.array(dtype=vec3)  # (W,) m
-        num_planes: int
-        position_in_mesh: wp.array(dtype=vec3)  # (N*M,) m, centres in each mesh's frame at the last build
-        kick_dt: scalar  # s
-        drift_dt: scalar  # s; 0 for a closing half kick
-        half_skin_sq: scalar  # (skin/2)^2 [m^2]: moving further than this triggers a rebuild
-        predict_dt: scalar  # dt/2: the predicted velocity is v + predict_dt a ("verlet_predicted")
-        position_at_build: wp.array(dtype=vec3)  # (N,) m
-        forces: wp.array(dtype=vec3)  # (N,) N; zeroed after a drift, ready for the next force pass
-        torques: wp.array(dtype=vec3)  # (N,) N m
-        positions: wp.array(dtype=vec3)  # (N,) m
-        velocities: wp.array(dtype=vec3)  # (N,) m/s
-        angular_velocities: wp.array(dtype=vec3)  # (N,) rad/s
-        orientations: wp.array(dtype=quat)  # (N,) unit quaternions
-        velocities_predicted: wp.array(dtype=vec3)  # (N,) m/s, written only when predicting
-        angular_velocities_predicted: wp.array(dtype=vec3)  # (N,) rad/s
-        domain_lower: vec3  # m, the box a centre must stay in (leaving only)
-        domain_upper: vec3  # m
-        outlet_lower: wp.array(dtype=vec3)  # (O,) m, boxes that remove a centre entering them
-        outlet_upper: wp.array(dtype=vec3)  # (O,) m
-        wall_force: wp.array(dtype=wp.vec3d)  # (2W,) N: the last force pass's loads [0, W) move into the sums
-        wall_torque: wp.array(dtype=wp.vec3d)  # (2W,) N m    [W, 2W), and start again from 0
-        num_walls: int
-        status: wp.array(dtype=wp.int32)
-
-    return IntegrateInputs
+    """The parameters of the kick-drift after the slot index, as a struct (``threads.stage_inputs``)."""
+    return stage_inputs(make_integrate_body(scalar), "IntegrateInputs")
 
 
 @functools.cache
@@ -72,7 +37,6 @@ def make_integrate_body(scalar, rotation: bool = True, predict: bool = False, le
     work (the step count, the walls' sums); a thread whose range lacks it has the loop do it."""
     quat = wp.quatd if scalar == wp.float64 else wp.quat
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
-    IntegrateInputs = make_integrate_inputs(scalar)
     Span = make_span(vec3)
 
     @wp.func(inline=True)
@@ -196,7 +160,6 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
     """The kick-drift over every slot, one thread (``make_integrate_body``)."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     quat = wp.quatd if scalar == wp.float64 else wp.quat
-    IntegrateInputs = make_integrate_inputs(scalar)
     Span = make_span(wp.vec3d if scalar == wp.float64 else wp.vec3)
     integrate_body = make_integrate_body(scalar, rotation, predict, leaving, moving_meshes)
 

@@ -48,6 +48,14 @@ def make_span(vec3):
     return Span
 
 
+def stage_inputs(body, name: str):
+    """A struct of a stage body's parameters after the slot index (and the span or first slot it is
+    also given), in their order: what ``pack`` fills from the stage's argument list, one per thread."""
+    fields = {k: v for k, v in body.func.__annotations__.items() if k not in ("i", "k", "span", "first", "return")}
+    return wp.struct(type(name, (), {"__annotations__": fields, "__module__": body.func.__module__,
+                                     "__qualname__": name}))
+
+
 def pack(struct_type, values):
     """An instance of a stage's inputs struct (``make_*_inputs``) from its field values, in field order."""
     names = list(struct_type.vars)

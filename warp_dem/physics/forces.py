@@ -14,7 +14,7 @@ from ..model import Features
 from .constants import contact_geometry_struct
 from .hertz_mindlin import make_contact_law
 from .rolling import make_rolling_law
-from ..threads import make_span
+from ..threads import make_span, stage_inputs
 
 
 @functools.cache
@@ -40,34 +40,8 @@ def make_particle_motion(vec3, predicted: bool = False):
 
 @functools.cache
 def make_pair_inputs(features: Features):
-    """The arrays and constants the pair pass reads and writes (a struct)."""
-    scalar, vec3, pvec = features.scalar, features.vec3, features.pair_constants
-
-    @wp.struct
-    class PairInputs:
-        particle_radius: wp.array(dtype=scalar)  # (N,) m
-        particle_mass: wp.array(dtype=scalar)  # (N,) kg
-        particle_material: wp.array(dtype=wp.int32)  # (N,)
-        pair_constants: wp.array(dtype=pvec)  # (M*M,) PairConstants of each pair of materials
-        num_materials: int
-        v_ref: scalar  # m/s, reference speed of the viscous damping form
-        dt: scalar  # s
-        max_overlap: scalar  # allowed overlap / smaller radius before the run is stopped
-        positions: wp.array(dtype=vec3)  # (N,) m
-        velocities: wp.array(dtype=vec3)  # (N,) m/s
-        angular_velocities: wp.array(dtype=vec3)  # (N,) rad/s
-        velocities_predicted: wp.array(dtype=vec3)  # (N,) m/s, seen by the dashpots ("verlet_predicted")
-        angular_velocities_predicted: wp.array(dtype=vec3)  # (N,) rad/s
-        neighbor_count: wp.array(dtype=wp.int32)  # (N,)
-        neighbor_partner: wp.array(dtype=wp.int32)  # (N*K,)
-        capacity: int  # K
-        contact_history: wp.array(dtype=vec3)  # (N*K,) m, updated in place
-        contact_rolling: wp.array(dtype=vec3)  # (N*K,) N m, rolling springs (length 1 when unused)
-        forces: wp.array(dtype=vec3)  # (N,) N, accumulated
-        torques: wp.array(dtype=vec3)  # (N,) N m, accumulated
-        status: wp.array(dtype=wp.int32)
-
-    return PairInputs
+    """The parameters of the pair pass after the slot index, as a struct (``threads.stage_inputs``)."""
+    return stage_inputs(make_pair_body(features), "PairInputs")
 
 
 @functools.cache
@@ -96,7 +70,6 @@ def make_pair_body(features: Features, predicted: bool = False, threaded: bool =
     ``threaded``: reactions on slots beyond the thread's range go to its buffer (``make_reaction``)."""
     pvec = features.pair_constants
     scalar, vec3 = features.scalar, features.vec3
-    PairInputs = make_pair_inputs(features)
     Span = make_span(vec3)
     react = make_reaction(vec3, threaded)
     friction, single = features.friction, features.single_material
@@ -231,7 +204,6 @@ def make_pair_body(features: Features, predicted: bool = False, threaded: bool =
 def make_force_kernel(features: Features, predicted: bool = False):
     """The pair pass over every slot, one thread (``make_pair_body``)."""
     scalar, vec3, pvec = features.scalar, features.vec3, features.pair_constants
-    PairInputs = make_pair_inputs(features)
     Span = make_span(features.vec3)
     pair_body = make_pair_body(features, predicted)
 

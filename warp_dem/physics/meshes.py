@@ -23,6 +23,7 @@ import functools
 import warp as wp
 
 from .. import diagnostics as dg
+from ..threads import stage_inputs
 
 
 @functools.cache
@@ -76,32 +77,8 @@ def make_closest_point(scalar):
 
 @functools.cache
 def make_candidate_inputs(scalar):
-    """The arrays and constants the mesh broad phase reads and writes (a struct)."""
-    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
-    quat = wp.quatd if scalar == wp.float64 else wp.quat
-
-    @wp.struct
-    class CandidateInputs:
-        # Model:
-        particle_radius: wp.array(dtype=scalar)  # (N,) m
-        mesh_id: wp.array(dtype=wp.uint64)  # (M,) BVH of each mesh wall (float32, its own frame)
-        mesh_first_triangle: wp.array(dtype=wp.int32)  # (M+1,) global index of each mesh's first triangle
-        mesh_vertices: wp.array(dtype=vec3)  # (V,) m, every mesh's vertices in its own frame
-        mesh_triangles: wp.array(dtype=wp.vec3i)  # (T,) global vertex indices
-        skin: scalar  # m
-        # State in:
-        positions: wp.array(dtype=vec3)  # (N,) m
-        wall_rotation: wp.array(dtype=quat)  # (W,) pose of each wall now: body -> world rotation
-        wall_translation: wp.array(dtype=vec3)  # (W,) m
-        num_planes: int  # walls [0, P) are planes, [P, P + M) meshes
-        capacity: int  # K_T candidate slots per sphere
-        # Out:
-        candidate_count: wp.array(dtype=wp.int32)  # (N,)
-        candidate_triangle: wp.array(dtype=wp.int32)  # (N*K_T,) global triangle index
-        position_in_mesh: wp.array(dtype=vec3)  # (N*M,) m, the centre in each mesh's frame at this build
-        status: wp.array(dtype=wp.int32)
-
-    return CandidateInputs
+    """The parameters of the mesh broad phase after the slot index, as a struct (``threads.stage_inputs``)."""
+    return stage_inputs(make_candidates_body(scalar), "CandidateInputs")
 
 
 @functools.cache
@@ -112,7 +89,6 @@ def make_candidates_body(scalar, moving: bool = False):
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     quat = wp.quatd if scalar == wp.float64 else wp.quat
     closest = make_closest_point(scalar)
-    CandidateInputs = make_candidate_inputs(scalar)
 
     @wp.func(inline=True)
     def candidates_body(
@@ -173,7 +149,6 @@ def make_candidates_kernel(scalar, moving: bool = False):
     """The mesh broad phase over every sphere (``make_candidates_body``)."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     quat = wp.quatd if scalar == wp.float64 else wp.quat
-    CandidateInputs = make_candidate_inputs(scalar)
     candidates_body = make_candidates_body(scalar, moving)
 
     @wp.kernel(module="unique")

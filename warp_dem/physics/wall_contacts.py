@@ -32,6 +32,7 @@ from .. import diagnostics as dg
 from .forces import make_particle_motion
 from .meshes import make_closest_point
 from .walls import make_wall_contact, make_wall_load
+from ..threads import stage_inputs
 
 
 @functools.cache
@@ -232,64 +233,8 @@ def make_wall_consumer(features, predicted: bool = False):
 
 @functools.cache
 def make_wall_inputs(features):
-    """The arrays and constants the wall stage reads and writes (a struct)."""
-    scalar, vec3, quat, pvec = features.scalar, features.vec3, features.quat, features.pair_constants
-
-    @wp.struct
-    class WallInputs:
-        # Model:
-        particle_radius: wp.array(dtype=scalar)  # (N,) m
-        particle_mass: wp.array(dtype=scalar)  # (N,) kg
-        particle_material: wp.array(dtype=wp.int32)  # (N,)
-        wall_constants: wp.array(dtype=pvec)  # (M*W,) PairConstants of each sphere material and wall
-        num_planes: int  # P: walls [0, P) are planes, [P, W) meshes
-        num_walls: int  # W
-        mesh_vertices: wp.array(dtype=vec3)  # (V,) m, every mesh's vertices in its own frame
-        mesh_triangles: wp.array(dtype=wp.vec3i)  # (T,) global vertex indices
-        triangle_group: wp.array(dtype=wp.int32)  # (T,) global smooth-surface id
-        triangle_wall: wp.array(dtype=wp.int32)  # (T,) wall index
-        v_ref: scalar  # m/s, reference speed of the viscous damping form
-        dt: scalar  # s
-        max_overlap: scalar  # allowed overlap / radius before the run is stopped
-        triangle_capacity: int  # K_T
-        # Walls now (wall_motion.WallState):
-        plane_point: wp.array(dtype=vec3)  # (P,) m, world
-        plane_normal: wp.array(dtype=vec3)  # (P,) unit, into the domain
-        wall_rotation: wp.array(dtype=quat)  # (W,) body -> world
-        wall_translation: wp.array(dtype=vec3)  # (W,) m
-        wall_enabled: wp.array(dtype=wp.int32)  # (W,) 1 on, 0 off
-        wall_velocity: wp.array(dtype=vec3)  # (W,) m/s of the wall's origin
-        wall_angular_velocity: wp.array(dtype=vec3)  # (W,) rad/s
-        wall_origin: wp.array(dtype=vec3)  # (W,) m, the rotation's origin now
-        wall_surface_velocity: wp.array(dtype=vec3)  # (W,) m/s, a belt's tangential surface speed
-        # State in:
-        positions: wp.array(dtype=vec3)  # (N,) m
-        velocities: wp.array(dtype=vec3)  # (N,) m/s
-        angular_velocities: wp.array(dtype=vec3)  # (N,) rad/s
-        velocities_predicted: wp.array(dtype=vec3)  # (N,) m/s, seen by the dashpots ("verlet_predicted")
-        angular_velocities_predicted: wp.array(dtype=vec3)  # (N,) rad/s
-        candidate_count: wp.array(dtype=wp.int32)  # (N,) candidate triangles of the last build
-        candidate_triangle: wp.array(dtype=wp.int32)  # (N*K_T,) global triangle index
-        # Records (K_W slots per sphere), written here by the producers, read by the consumer:
-        record_count: wp.array(dtype=wp.int32)  # (N,) touching wall surfaces (may exceed K_W: overflow)
-        record_wall: wp.array(dtype=wp.int32)  # (N*K_W,) wall index
-        record_key: wp.array(dtype=wp.int32)  # (N*K_W,) smooth surface: a plane's index, or P + group
-        record_normal: wp.array(dtype=vec3)  # (N*K_W,) unit, from the wall into the sphere
-        record_overlap: wp.array(dtype=scalar)  # (N*K_W,) m, > 0
-        # History in/out (K_W slots per sphere, keyed by 1 + surface key; 0: empty):
-        wall_slots: wp.array(dtype=wp.int32)  # (N,) bit s: slot s holds a key
-        wall_key: wp.array(dtype=wp.int32)  # (N*K_W,)
-        wall_history: wp.array(dtype=vec3)  # (N*K_W,) m, tangential springs
-        wall_rolling: wp.array(dtype=vec3)  # (N*K_W,) N m, rolling springs
-        # Out:
-        forces: wp.array(dtype=vec3)  # (N,) N, accumulated
-        torques: wp.array(dtype=vec3)  # (N,) N m, accumulated
-        wall_force: wp.array(dtype=wp.vec3d)  # (2W,) N on each wall: this pass [0, W), the block's sum [W, 2W)
-        wall_torque: wp.array(dtype=wp.vec3d)  # (2W,) N m about the wall's origin
-        wall_work: wp.array(dtype=wp.float64)  # (1,) J done on the spheres by moving walls
-        status: wp.array(dtype=wp.int32)
-
-    return WallInputs
+    """The parameters of the wall stage after the slot index, as a struct (``threads.stage_inputs``)."""
+    return stage_inputs(make_wall_body(features), "WallInputs")
 
 
 @functools.cache
@@ -304,7 +249,6 @@ def make_wall_body(features, predicted: bool = False):
     wall_forces = make_wall_consumer(features, predicted)
     particle_motion = make_particle_motion(vec3, predicted)
     K = dg.WALL_CONTACTS  # record slots per sphere, compiled in (the consumer's slot loops unroll over it)
-    WallInputs = make_wall_inputs(features)
 
     @wp.func(inline=True)
     def wall_body(
@@ -405,7 +349,6 @@ def make_wall_body(features, predicted: bool = False):
 def make_wall_pass_kernel(features, predicted: bool = False):
     """The wall stage over every sphere, one thread (``make_wall_body``)."""
     scalar, vec3, quat, pvec = features.scalar, features.vec3, features.quat, features.pair_constants
-    WallInputs = make_wall_inputs(features)
     wall_body = make_wall_body(features, predicted)
 
     @wp.kernel(module="unique")

@@ -16,40 +16,14 @@ import functools
 import numpy as np
 import warp as wp
 
+from ..threads import stage_inputs
+
 
 
 @functools.cache
 def make_pose_inputs(scalar):
-    """The arrays the pose stage reads and writes (a struct)."""
-    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
-    quat = wp.quatd if scalar == wp.float64 else wp.quat
-
-    @wp.struct
-    class PoseInputs:
-        # Motion (W,): from set_wall
-        linear_velocity: wp.array(dtype=vec3)  # m/s
-        angular_velocity: wp.array(dtype=vec3)  # rad/s
-        origin_at_ref: wp.array(dtype=vec3)  # m, the rotation's origin at t_ref
-        rotation_at_ref: wp.array(dtype=quat)  # body -> world at t_ref
-        translation_at_ref: wp.array(dtype=vec3)  # m
-        times: wp.array(dtype=wp.vec3d)  # (t_ref, start, stop) s
-        enabled: wp.array(dtype=wp.int32)
-        plane_point_body: wp.array(dtype=vec3)  # (P,) m
-        plane_normal_body: wp.array(dtype=vec3)  # (P,)
-        num_planes: int
-        step: wp.array(dtype=wp.int32)  # the status word; [STEP] steps taken
-        step_slot: int
-        dt: wp.float64  # s
-        # Out (W,):
-        rotation: wp.array(dtype=quat)
-        translation: wp.array(dtype=vec3)
-        velocity: wp.array(dtype=vec3)  # m/s of the origin now (0 outside [start, stop])
-        spin: wp.array(dtype=vec3)  # rad/s now
-        origin: wp.array(dtype=vec3)  # m, the rotation's origin now
-        plane_point: wp.array(dtype=vec3)  # (P,) m, world
-        plane_normal: wp.array(dtype=vec3)  # (P,)
-
-    return PoseInputs
+    """The parameters of the pose stage after the slot index, as a struct (``threads.stage_inputs``)."""
+    return stage_inputs(make_pose_body(scalar), "PoseInputs")
 
 
 @functools.cache
@@ -57,7 +31,6 @@ def make_pose_body(scalar):
     """``pose_body(k, io)``: wall k's pose, velocities and (a plane's) world point and normal now."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     quat = wp.quatd if scalar == wp.float64 else wp.quat
-    PoseInputs = make_pose_inputs(scalar)
 
     @wp.func(inline=True)
     def pose_body(
@@ -124,7 +97,6 @@ def make_pose_kernel(scalar):
     """The pose stage over every wall (``make_pose_body``)."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     quat = wp.quatd if scalar == wp.float64 else wp.quat
-    PoseInputs = make_pose_inputs(scalar)
     pose_body = make_pose_body(scalar)
 
     @wp.kernel(module="unique")
