@@ -121,60 +121,115 @@ def make_step_loop(features, predicted: bool, rotation: bool, leaving: bool):
                   opening: int, start_with_build: int, threads: int, status_all: wp.array(dtype=wp.int32),
                   arrivals: wp.array(dtype=wp.int32), rounds: wp.array(dtype=wp.int32),
                   progress: wp.array(dtype=wp.int32)):
-        # The stages are called with their inputs' fields, not the structs: a struct passed by value into a
-        # function once a slot costs a copy of all of it (1-3 KB; the kick-drift took 1.5x as long).
-        # The three kicks share every field but kick_dt and drift_dt.
+        # The stages' inputs, unpacked once a launch: a struct passed by value into a function once a slot
+        # costs a copy of all of it (1-3 KB; the kick-drift took 1.5x as long). The three kicks share every
+        # field but kick_dt and drift_dt.
+        k_particle_inv_mass, k_particle_inv_inertia = kick_drift.particle_inv_mass, kick_drift.particle_inv_inertia
+        k_gravity, k_wall_speed, k_wall_rotation = kick_drift.gravity, kick_drift.wall_speed, kick_drift.wall_rotation
+        k_wall_translation, k_num_planes = kick_drift.wall_translation, kick_drift.num_planes
+        k_position_in_mesh, k_kick_dt = kick_drift.position_in_mesh, kick_drift.kick_dt
+        k_drift_dt, k_half_skin_sq, k_predict_dt = kick_drift.drift_dt, kick_drift.half_skin_sq, kick_drift.predict_dt
+        k_position_at_build, k_forces, k_torques = kick_drift.position_at_build, kick_drift.forces, kick_drift.torques
+        k_positions, k_velocities = kick_drift.positions, kick_drift.velocities
+        k_angular_velocities, k_orientations = kick_drift.angular_velocities, kick_drift.orientations
+        k_velocities_predicted = kick_drift.velocities_predicted
+        k_angular_velocities_predicted = kick_drift.angular_velocities_predicted
+        k_domain_lower, k_domain_upper = kick_drift.domain_lower, kick_drift.domain_upper
+        k_outlet_lower, k_outlet_upper = kick_drift.outlet_lower, kick_drift.outlet_upper
+        k_wall_force, k_wall_torque, k_num_walls = kick_drift.wall_force, kick_drift.wall_torque, kick_drift.num_walls
+        k_status = kick_drift.status
+        open_kick_dt, open_drift_dt = opening_kick.kick_dt, opening_kick.drift_dt
+        close_kick_dt, close_drift_dt = closing_kick.kick_dt, closing_kick.drift_dt
+        p_particle_radius, p_particle_mass = pair.particle_radius, pair.particle_mass
+        p_particle_material, p_pair_constants = pair.particle_material, pair.pair_constants
+        p_num_materials, p_v_ref, p_dt, p_max_overlap = pair.num_materials, pair.v_ref, pair.dt, pair.max_overlap
+        p_positions, p_velocities, p_angular_velocities = pair.positions, pair.velocities, pair.angular_velocities
+        p_velocities_predicted = pair.velocities_predicted
+        p_angular_velocities_predicted, p_neighbor_count = pair.angular_velocities_predicted, pair.neighbor_count
+        p_neighbor_partner, p_capacity, p_contact_history = pair.neighbor_partner, pair.capacity, pair.contact_history
+        p_contact_rolling, p_forces, p_torques = pair.contact_rolling, pair.forces, pair.torques
+        p_status = pair.status
+        w_particle_radius, w_particle_mass = wall.particle_radius, wall.particle_mass
+        w_particle_material, w_wall_constants = wall.particle_material, wall.wall_constants
+        w_num_planes, w_num_walls, w_mesh_vertices = wall.num_planes, wall.num_walls, wall.mesh_vertices
+        w_mesh_triangles, w_triangle_group = wall.mesh_triangles, wall.triangle_group
+        w_triangle_wall, w_v_ref, w_dt, w_max_overlap = wall.triangle_wall, wall.v_ref, wall.dt, wall.max_overlap
+        w_triangle_capacity, w_plane_point = wall.triangle_capacity, wall.plane_point
+        w_plane_normal, w_wall_rotation = wall.plane_normal, wall.wall_rotation
+        w_wall_translation, w_wall_enabled = wall.wall_translation, wall.wall_enabled
+        w_wall_velocity, w_wall_angular_velocity = wall.wall_velocity, wall.wall_angular_velocity
+        w_wall_origin, w_wall_surface_velocity = wall.wall_origin, wall.wall_surface_velocity
+        w_positions, w_velocities, w_angular_velocities = wall.positions, wall.velocities, wall.angular_velocities
+        w_velocities_predicted = wall.velocities_predicted
+        w_angular_velocities_predicted, w_candidate_count = wall.angular_velocities_predicted, wall.candidate_count
+        w_candidate_triangle, w_record_count = wall.candidate_triangle, wall.record_count
+        w_record_wall, w_record_key, w_record_normal = wall.record_wall, wall.record_key, wall.record_normal
+        w_record_overlap, w_wall_slots, w_wall_key = wall.record_overlap, wall.wall_slots, wall.wall_key
+        w_wall_history, w_wall_rolling, w_forces = wall.wall_history, wall.wall_rolling, wall.forces
+        w_torques, w_wall_force, w_wall_torque = wall.torques, wall.wall_force, wall.wall_torque
+        w_wall_work, w_status = wall.wall_work, wall.status
+        b_cell_position, b_cell_particle, b_cell_first = lists.cell_position, lists.cell_particle, lists.cell_first
+        b_cell_width_inv, b_dim_x, b_dim_y, b_dim_z = lists.cell_width_inv, lists.dim_x, lists.dim_y, lists.dim_z
+        b_positions, b_velocities, b_particle_radius = lists.positions, lists.velocities, lists.particle_radius
+        b_radius_max, b_skin, b_inv_dt, b_max_overlap = lists.radius_max, lists.skin, lists.inv_dt, lists.max_overlap
+        b_capacity, b_neighbor_count = lists.capacity, lists.neighbor_count
+        b_neighbor_partner, b_contact_history = lists.neighbor_partner, lists.contact_history
+        b_contact_rolling, b_position_at_build = lists.contact_rolling, lists.position_at_build
+        b_status = lists.status
+        c_particle_radius, c_mesh_id = mesh.particle_radius, mesh.mesh_id
+        c_mesh_first_triangle, c_mesh_vertices = mesh.mesh_first_triangle, mesh.mesh_vertices
+        c_mesh_triangles, c_skin, c_positions = mesh.mesh_triangles, mesh.skin, mesh.positions
+        c_wall_rotation, c_wall_translation, c_num_planes = mesh.wall_rotation, mesh.wall_translation, mesh.num_planes
+        c_capacity, c_candidate_count = mesh.capacity, mesh.candidate_count
+        c_candidate_triangle, c_position_in_mesh = mesh.candidate_triangle, mesh.position_in_mesh
+        c_status = mesh.status
+        q_linear_velocity, q_angular_velocity = poses.linear_velocity, poses.angular_velocity
+        q_origin_at_ref, q_rotation_at_ref = poses.origin_at_ref, poses.rotation_at_ref
+        q_translation_at_ref, q_times, q_enabled = poses.translation_at_ref, poses.times, poses.enabled
+        q_plane_point_body, q_plane_normal_body = poses.plane_point_body, poses.plane_normal_body
+        q_num_planes, q_step, q_step_slot, q_dt = poses.num_planes, poses.step, poses.step_slot, poses.dt
+        q_rotation, q_translation, q_velocity, q_spin = poses.rotation, poses.translation, poses.velocity, poses.spin
+        q_origin, q_plane_point, q_plane_normal = poses.origin, poses.plane_point, poses.plane_normal
         lo = span.first
         hi = span.end
         me = span.thread
         counts = lo > 0 or hi == lo  # slot 0 is not ours: this loop does its once-a-step work
-        walls_now = kick_drift.wall_force  # (2W,) this thread's wall loads: this pass, and the block's sum
-        turns_now = kick_drift.wall_torque
-        nw = kick_drift.num_walls
+        nw = k_num_walls
         s = int(0)
         rebuilt = start_with_build
         while s < steps:
             if rebuilt == 0:
-                if counts:
+                if counts:  # this thread's step count and wall loads (this pass into the block's sums)
                     status_all[me * dg.SIZE + dg.STEP] = status_all[me * dg.SIZE + dg.STEP] + 1
                     for k in range(nw):
-                        walls_now[nw + k] = walls_now[nw + k] + walls_now[k]
-                        turns_now[nw + k] = turns_now[nw + k] + turns_now[k]
-                        walls_now[k] = wp.vec3d(0.0, 0.0, 0.0)
-                        turns_now[k] = wp.vec3d(0.0, 0.0, 0.0)
+                        k_wall_force[nw + k] = k_wall_force[nw + k] + k_wall_force[k]
+                        k_wall_torque[nw + k] = k_wall_torque[nw + k] + k_wall_torque[k]
+                        k_wall_force[k] = wp.vec3d(0.0, 0.0, 0.0)
+                        k_wall_torque[k] = wp.vec3d(0.0, 0.0, 0.0)
                 if s == 0 and opening == 1:
                     for i in range(lo, hi):
-                        kick(i, kick_drift.particle_inv_mass, kick_drift.particle_inv_inertia, kick_drift.gravity,
-                            kick_drift.wall_speed, kick_drift.wall_rotation, kick_drift.wall_translation,
-                            kick_drift.num_planes, kick_drift.position_in_mesh, opening_kick.kick_dt,
-                            opening_kick.drift_dt, kick_drift.half_skin_sq, kick_drift.predict_dt,
-                            kick_drift.position_at_build, kick_drift.forces, kick_drift.torques, kick_drift.positions,
-                            kick_drift.velocities, kick_drift.angular_velocities, kick_drift.orientations,
-                            kick_drift.velocities_predicted, kick_drift.angular_velocities_predicted,
-                            kick_drift.domain_lower, kick_drift.domain_upper, kick_drift.outlet_lower,
-                            kick_drift.outlet_upper, kick_drift.wall_force, kick_drift.wall_torque,
-                            kick_drift.num_walls, kick_drift.status, span)
+                        kick(i, k_particle_inv_mass, k_particle_inv_inertia, k_gravity, k_wall_speed, k_wall_rotation,
+                            k_wall_translation, k_num_planes, k_position_in_mesh, open_kick_dt, open_drift_dt,
+                            k_half_skin_sq, k_predict_dt, k_position_at_build, k_forces, k_torques, k_positions,
+                            k_velocities, k_angular_velocities, k_orientations, k_velocities_predicted,
+                            k_angular_velocities_predicted, k_domain_lower, k_domain_upper, k_outlet_lower,
+                            k_outlet_upper, k_wall_force, k_wall_torque, k_num_walls, k_status, span)
                 else:
                     for i in range(lo, hi):
-                        kick(i, kick_drift.particle_inv_mass, kick_drift.particle_inv_inertia, kick_drift.gravity,
-                            kick_drift.wall_speed, kick_drift.wall_rotation, kick_drift.wall_translation,
-                            kick_drift.num_planes, kick_drift.position_in_mesh, kick_drift.kick_dt,
-                            kick_drift.drift_dt, kick_drift.half_skin_sq, kick_drift.predict_dt,
-                            kick_drift.position_at_build, kick_drift.forces, kick_drift.torques, kick_drift.positions,
-                            kick_drift.velocities, kick_drift.angular_velocities, kick_drift.orientations,
-                            kick_drift.velocities_predicted, kick_drift.angular_velocities_predicted,
-                            kick_drift.domain_lower, kick_drift.domain_upper, kick_drift.outlet_lower,
-                            kick_drift.outlet_upper, kick_drift.wall_force, kick_drift.wall_torque,
-                            kick_drift.num_walls, kick_drift.status, span)
+                        kick(i, k_particle_inv_mass, k_particle_inv_inertia, k_gravity, k_wall_speed, k_wall_rotation,
+                            k_wall_translation, k_num_planes, k_position_in_mesh, k_kick_dt, k_drift_dt,
+                            k_half_skin_sq, k_predict_dt, k_position_at_build, k_forces, k_torques, k_positions,
+                            k_velocities, k_angular_velocities, k_orientations, k_velocities_predicted,
+                            k_angular_velocities_predicted, k_domain_lower, k_domain_upper, k_outlet_lower,
+                            k_outlet_upper, k_wall_force, k_wall_torque, k_num_walls, k_status, span)
                 meet(arrivals, rounds, me, threads)
                 if wp.static(moving):  # where the walls are at the new time, for the build and the forces
                     if me == 0:
                         for k in range(nw):
-                            pose(k, poses.linear_velocity, poses.angular_velocity, poses.origin_at_ref,
-                                poses.rotation_at_ref, poses.translation_at_ref, poses.times, poses.enabled,
-                                poses.plane_point_body, poses.plane_normal_body, poses.num_planes, poses.step,
-                                poses.step_slot, poses.dt, poses.rotation, poses.translation, poses.velocity,
-                                poses.spin, poses.origin, poses.plane_point, poses.plane_normal)
+                            pose(k, q_linear_velocity, q_angular_velocity, q_origin_at_ref, q_rotation_at_ref,
+                                q_translation_at_ref, q_times, q_enabled, q_plane_point_body, q_plane_normal_body,
+                                q_num_planes, q_step, q_step_slot, q_dt, q_rotation, q_translation, q_velocity,
+                                q_spin, q_origin, q_plane_point, q_plane_normal)
                     meet(arrivals, rounds, me, threads)
                 for t in range(threads):
                     if status_all[t * dg.SIZE + dg.REBUILD] != 0:
@@ -182,48 +237,40 @@ def make_step_loop(features, predicted: bool, rotation: bool, leaving: bool):
                         return
             else:
                 for i in range(lo, hi):  # (the host has cleared the flag and counted the build: first = -1)
-                    build(i, lists.cell_position, lists.cell_particle, lists.cell_first, lists.cell_width_inv,
-                        lists.dim_x, lists.dim_y, lists.dim_z, lists.positions, lists.velocities,
-                        lists.particle_radius, lists.radius_max, lists.skin, lists.inv_dt, lists.max_overlap,
-                        lists.capacity, lists.neighbor_count, lists.neighbor_partner, lists.contact_history,
-                        lists.contact_rolling, lists.position_at_build, lists.status, -1)
+                    build(i, b_cell_position, b_cell_particle, b_cell_first, b_cell_width_inv, b_dim_x, b_dim_y,
+                        b_dim_z, b_positions, b_velocities, b_particle_radius, b_radius_max, b_skin, b_inv_dt,
+                        b_max_overlap, b_capacity, b_neighbor_count, b_neighbor_partner, b_contact_history,
+                        b_contact_rolling, b_position_at_build, b_status, -1)
                     if wp.static(meshes):
-                        candidates(i, mesh.particle_radius, mesh.mesh_id, mesh.mesh_first_triangle,
-                            mesh.mesh_vertices, mesh.mesh_triangles, mesh.skin, mesh.positions, mesh.wall_rotation,
-                            mesh.wall_translation, mesh.num_planes, mesh.capacity, mesh.candidate_count,
-                            mesh.candidate_triangle, mesh.position_in_mesh, mesh.status)
+                        candidates(i, c_particle_radius, c_mesh_id, c_mesh_first_triangle, c_mesh_vertices,
+                            c_mesh_triangles, c_skin, c_positions, c_wall_rotation, c_wall_translation, c_num_planes,
+                            c_capacity, c_candidate_count, c_candidate_triangle, c_position_in_mesh, c_status)
                 rebuilt = 0
             for i in range(lo, hi):
-                pairs(i, pair.particle_radius, pair.particle_mass, pair.particle_material, pair.pair_constants,
-                    pair.num_materials, pair.v_ref, pair.dt, pair.max_overlap, pair.positions, pair.velocities,
-                    pair.angular_velocities, pair.velocities_predicted, pair.angular_velocities_predicted,
-                    pair.neighbor_count, pair.neighbor_partner, pair.capacity, pair.contact_history,
-                    pair.contact_rolling, pair.forces, pair.torques, pair.status, span)
+                pairs(i, p_particle_radius, p_particle_mass, p_particle_material, p_pair_constants, p_num_materials,
+                    p_v_ref, p_dt, p_max_overlap, p_positions, p_velocities, p_angular_velocities,
+                    p_velocities_predicted, p_angular_velocities_predicted, p_neighbor_count, p_neighbor_partner,
+                    p_capacity, p_contact_history, p_contact_rolling, p_forces, p_torques, p_status, span)
                 if wp.static(walls):
-                    wall_stage(i, wall.particle_radius, wall.particle_mass, wall.particle_material,
-                        wall.wall_constants, wall.num_planes, wall.num_walls, wall.mesh_vertices, wall.mesh_triangles,
-                        wall.triangle_group, wall.triangle_wall, wall.v_ref, wall.dt, wall.max_overlap,
-                        wall.triangle_capacity, wall.plane_point, wall.plane_normal, wall.wall_rotation,
-                        wall.wall_translation, wall.wall_enabled, wall.wall_velocity, wall.wall_angular_velocity,
-                        wall.wall_origin, wall.wall_surface_velocity, wall.positions, wall.velocities,
-                        wall.angular_velocities, wall.velocities_predicted, wall.angular_velocities_predicted,
-                        wall.candidate_count, wall.candidate_triangle, wall.record_count, wall.record_wall,
-                        wall.record_key, wall.record_normal, wall.record_overlap, wall.wall_slots, wall.wall_key,
-                        wall.wall_history, wall.wall_rolling, wall.forces, wall.torques, wall.wall_force,
-                        wall.wall_torque, wall.wall_work, wall.status)
+                    wall_stage(i, w_particle_radius, w_particle_mass, w_particle_material, w_wall_constants,
+                        w_num_planes, w_num_walls, w_mesh_vertices, w_mesh_triangles, w_triangle_group,
+                        w_triangle_wall, w_v_ref, w_dt, w_max_overlap, w_triangle_capacity, w_plane_point,
+                        w_plane_normal, w_wall_rotation, w_wall_translation, w_wall_enabled, w_wall_velocity,
+                        w_wall_angular_velocity, w_wall_origin, w_wall_surface_velocity, w_positions, w_velocities,
+                        w_angular_velocities, w_velocities_predicted, w_angular_velocities_predicted,
+                        w_candidate_count, w_candidate_triangle, w_record_count, w_record_wall, w_record_key,
+                        w_record_normal, w_record_overlap, w_wall_slots, w_wall_key, w_wall_history, w_wall_rolling,
+                        w_forces, w_torques, w_wall_force, w_wall_torque, w_wall_work, w_status)
             meet(arrivals, rounds, me, threads)
             s += 1
         if steps > 0:
             for i in range(lo, hi):
-                kick(i, kick_drift.particle_inv_mass, kick_drift.particle_inv_inertia, kick_drift.gravity,
-                    kick_drift.wall_speed, kick_drift.wall_rotation, kick_drift.wall_translation,
-                    kick_drift.num_planes, kick_drift.position_in_mesh, closing_kick.kick_dt, closing_kick.drift_dt,
-                    kick_drift.half_skin_sq, kick_drift.predict_dt, kick_drift.position_at_build, kick_drift.forces,
-                    kick_drift.torques, kick_drift.positions, kick_drift.velocities, kick_drift.angular_velocities,
-                    kick_drift.orientations, kick_drift.velocities_predicted, kick_drift.angular_velocities_predicted,
-                    kick_drift.domain_lower, kick_drift.domain_upper, kick_drift.outlet_lower,
-                    kick_drift.outlet_upper, kick_drift.wall_force, kick_drift.wall_torque, kick_drift.num_walls,
-                    kick_drift.status, span)
+                kick(i, k_particle_inv_mass, k_particle_inv_inertia, k_gravity, k_wall_speed, k_wall_rotation,
+                    k_wall_translation, k_num_planes, k_position_in_mesh, close_kick_dt, close_drift_dt,
+                    k_half_skin_sq, k_predict_dt, k_position_at_build, k_forces, k_torques, k_positions, k_velocities,
+                    k_angular_velocities, k_orientations, k_velocities_predicted, k_angular_velocities_predicted,
+                    k_domain_lower, k_domain_upper, k_outlet_lower, k_outlet_upper, k_wall_force, k_wall_torque,
+                    k_num_walls, k_status, span)
         progress[me] = steps
 
     return step_loop
