@@ -334,7 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--skin", type=_real("skin", lo=0.0), default=None,
                    help="neighbour-list skin [m]; 0 rebuilds the list every step [0.4 x radius]")
     b.add_argument("--threads", type=_integer("threads", lo=1, hi=256), default=None,
-                   help="CPU threads [automatic: every core the process may use, for 2,000 particles or more]")
+                   help="CPU threads [automatic: every core the process may use, one per 500 particles at least]")
     b.add_argument("--no-graph", action="store_true", help="launch kernels one by one instead of a captured graph")
     b.add_argument("--scene", choices=["pour", "gas", "cluster", "drum"], default="pour",
                    help="pour: the benchmark; gas: elastic frictionless spheres in a closed box, no gravity; "

@@ -26,9 +26,10 @@ import warp as wp
 
 from . import diagnostics as dg
 
-#: particle slots per thread at least, where the thread count is automatic: below it the meetings
-#: between stages cost more than a thread saves (docs/performance.md, "Several CPU cores")
-SLOTS_PER_THREAD = 1000
+#: particle slots per thread at least, where the thread count is automatic: the full pour of 1,000
+#: particles ran 1.34x as fast on two threads as on one (docs/performance.md, "Several CPU cores");
+#: fewer than 1,000 were not measured, so a scene below that stays on one thread
+SLOTS_PER_THREAD = 500
 
 
 @functools.cache
