@@ -8,7 +8,9 @@ slots, and the threads meet between stages at a spin barrier in native code. The
 only when the list must be rebuilt (the hash grid is built on the host) and at the end of the block.
 
 What each stage may touch, so that no two threads write one word:
-- integrate, build, the wall pass: slot i writes only slot i's rows;
+- integrate, build, the mesh broad phase, the wall pass: slot i writes only slot i's rows; the walls'
+  poses are set by thread 0 alone, between two meetings; threads after the first sum the walls' loads
+  and work into their own arrays, added to the simulation's on the host after each loop;
 - the pair pass: thread t computes the pairs (i, j > i) of its own i; the reaction on a j in its own
   range goes to ``forces[j]``, on a j beyond it to thread t's own reaction buffer (``Span``), which the
   owner of j folds into ``forces[j]`` at its next kick (ranges are in ascending order, so only threads
@@ -19,7 +21,6 @@ with one thread to round-off, not bitwise; for a given thread count they are bit
 """
 
 import functools
-import os
 
 import numpy as np
 import warp as wp

@@ -1,7 +1,9 @@
 """The pair-force pass: the pair law over each particle's half list (walls: ``wall_contacts.py``).
 
 One thread per particle i: each pair (i, j > i) is computed once, its reaction added to j with
-``wp.atomic_add`` (a plain add on the CPU, correct on a GPU), and i's sum added at the end.
+``wp.atomic_add`` (a plain add on the CPU, correct on a GPU), and i's sum added at the end. On several
+CPU threads a reaction on a j beyond the thread's range goes to the thread's own buffer
+(``make_reaction``, threads.py).
 """
 
 
