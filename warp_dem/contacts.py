@@ -114,9 +114,9 @@ def make_build_inputs(scalar):
 
 @functools.cache
 def make_build_body(scalar, history: bool = True, rolling_history: bool = False):
-    """``build_body(i, io, first)``: slot i's half list at the current positions. ``first``: the first
-    slot of the calling thread's range, which clears the rebuild flag and counts the build in its
-    status word (0 on one thread)."""
+    """``build_body(i, ..., first)``: slot i's half list at the current positions. Slot ``first`` also
+    clears the rebuild flag and counts the build: 0 on one thread; -1 (none) in the threads' loop, where
+    the host does both before the threads resume."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
 
     @wp.func(inline=True)
@@ -265,7 +265,9 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
         position_at_build: wp.array(dtype=vec3),  # (N,) m
         status: wp.array(dtype=wp.int32),
     ):
-        build_body(wp.tid(), cell_position, cell_particle, cell_first, cell_width_inv, dim_x, dim_y, dim_z, positions, velocities, particle_radius, radius_max, skin, inv_dt, max_overlap, capacity, neighbor_count, neighbor_partner, contact_history, contact_rolling, position_at_build, status, 0)
+        build_body(wp.tid(), cell_position, cell_particle, cell_first, cell_width_inv, dim_x, dim_y, dim_z, positions,
+            velocities, particle_radius, radius_max, skin, inv_dt, max_overlap, capacity, neighbor_count,
+            neighbor_partner, contact_history, contact_rolling, position_at_build, status, 0)
 
     return build_neighbors
 

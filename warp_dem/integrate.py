@@ -195,6 +195,10 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
         num_walls: int,
         status: wp.array(dtype=wp.int32),
     ):
-        integrate_body(wp.tid(), particle_inv_mass, particle_inv_inertia, gravity, wall_speed, wall_rotation, wall_translation, num_planes, position_in_mesh, kick_dt, drift_dt, half_skin_sq, predict_dt, position_at_build, forces, torques, positions, velocities, angular_velocities, orientations, velocities_predicted, angular_velocities_predicted, domain_lower, domain_upper, outlet_lower, outlet_upper, wall_force, wall_torque, num_walls, status, Span())
+        integrate_body(wp.tid(), particle_inv_mass, particle_inv_inertia, gravity, wall_speed, wall_rotation,
+            wall_translation, num_planes, position_in_mesh, kick_dt, drift_dt, half_skin_sq, predict_dt,
+            position_at_build, forces, torques, positions, velocities, angular_velocities, orientations,
+            velocities_predicted, angular_velocities_predicted, domain_lower, domain_upper, outlet_lower,
+            outlet_upper, wall_force, wall_torque, num_walls, status, Span())
 
     return integrate

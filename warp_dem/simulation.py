@@ -262,11 +262,11 @@ class Simulation:
                                            wall_loads=f.wall_loads,
                                            max_neighbors=int(max_neighbors), device=str(self.device),
                                            capacity=self.model.capacity,
-                                           damping_reference_speed=self.damping_reference_speed)
+                                           damping_reference_speed=self.damping_reference_speed,
+                                           threads=_threads(o.threads, f, self.device, self.model.capacity))
         self.resort_every, self._sorted_at = o.resort_every, self.rebuilds
         # several CPU threads (threads.py): the same stages, each thread over its own range of slots
-        self.threads = _threads(o.threads, f, self.device, self.model.capacity)
-        self.options = dataclasses.replace(self.options, threads=self.threads)
+        self.threads = self.options.threads
         self._threaded = None
         if self.threads > 1:
             self._threaded = ThreadedSteps(self, self.threads, dict(kicks, pair=self._force_args,

@@ -35,8 +35,9 @@ SLOTS_PER_THREAD = 500
 
 @functools.cache
 def make_span(vec3):
-    """The ``Span`` of one thread, given to each stage's body: which slots it owns and where its
-    reactions go. One thread over all slots (the plain kernels) has thread 0, first 0, end = N."""
+    """The ``Span`` of one thread, given to the kick-drift and the pair pass: which slots it owns and where
+    its reactions go. The plain kernels (one thread over every slot) pass an empty one: their bodies,
+    compiled without ``threaded``, read none of it."""
 
     @wp.struct
     class Span:
@@ -331,6 +332,7 @@ class ThreadedSteps:
         self.progress = wp.zeros(T, dtype=wp.int32, device=dev)  # (T,) steps each thread completed
         # (T-1, ...) the walls' loads and work of threads 1.. (thread 0 adds into the simulation's own)
         self.loads = [(wp.zeros_like(wl.force), wp.zeros_like(wl.torque), wp.zeros_like(wl.work)) for _ in range(1, T)]
+        self.merge_loads = bool(self.loads) and (f.wall_loads or f.moving_walls)  # else no stage writes them
         kick_type, wall_type = make_integrate_inputs(f.scalar), make_wall_inputs(f)
         self.per_thread = []
         for t, word in enumerate(self.words):
@@ -401,7 +403,7 @@ class ThreadedSteps:
             job.result()
         merge(self.status_all.numpy().reshape(self.threads, dg.SIZE), main)
         wl = self.sim.walls
-        for own, total in zip(zip(*self.loads), (wl.force, wl.torque, wl.work)) if self.loads else ():
+        for own, total in zip(zip(*self.loads), (wl.force, wl.torque, wl.work)) if self.merge_loads else ():
             sums = total.numpy()  # (a view: the CPU's arrays are host memory)
             for part in own:
                 sums += part.numpy()

@@ -233,6 +233,9 @@ def make_force_kernel(features: Features, predicted: bool = False):
         torques: wp.array(dtype=vec3),  # (N,) N m, accumulated
         status: wp.array(dtype=wp.int32),
     ):
-        pair_body(wp.tid(), particle_radius, particle_mass, particle_material, pair_constants, num_materials, v_ref, dt, max_overlap, positions, velocities, angular_velocities, velocities_predicted, angular_velocities_predicted, neighbor_count, neighbor_partner, capacity, contact_history, contact_rolling, forces, torques, status, Span())
+        pair_body(wp.tid(), particle_radius, particle_mass, particle_material, pair_constants, num_materials, v_ref,
+            dt, max_overlap, positions, velocities, angular_velocities, velocities_predicted,
+            angular_velocities_predicted, neighbor_count, neighbor_partner, capacity, contact_history,
+            contact_rolling, forces, torques, status, Span())
 
     return contact_forces

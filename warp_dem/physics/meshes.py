@@ -172,6 +172,8 @@ def make_candidates_kernel(scalar, moving: bool = False):
         position_in_mesh: wp.array(dtype=vec3),  # (N*M,) m, the centre in each mesh's frame at this build
         status: wp.array(dtype=wp.int32),
     ):
-        candidates_body(wp.tid(), particle_radius, mesh_id, mesh_first_triangle, mesh_vertices, mesh_triangles, skin, positions, wall_rotation, wall_translation, num_planes, capacity, candidate_count, candidate_triangle, position_in_mesh, status)
+        candidates_body(wp.tid(), particle_radius, mesh_id, mesh_first_triangle, mesh_vertices, mesh_triangles, skin,
+            positions, wall_rotation, wall_translation, num_planes, capacity, candidate_count, candidate_triangle,
+            position_in_mesh, status)
 
     return mesh_candidates

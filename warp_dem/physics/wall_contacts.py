@@ -405,6 +405,12 @@ def make_wall_pass_kernel(features, predicted: bool = False):
         wall_work: wp.array(dtype=wp.float64),  # (1,) J done on the spheres by moving walls
         status: wp.array(dtype=wp.int32),
     ):
-        wall_body(wp.tid(), particle_radius, particle_mass, particle_material, wall_constants, num_planes, num_walls, mesh_vertices, mesh_triangles, triangle_group, triangle_wall, v_ref, dt, max_overlap, triangle_capacity, plane_point, plane_normal, wall_rotation, wall_translation, wall_enabled, wall_velocity, wall_angular_velocity, wall_origin, wall_surface_velocity, positions, velocities, angular_velocities, velocities_predicted, angular_velocities_predicted, candidate_count, candidate_triangle, record_count, record_wall, record_key, record_normal, record_overlap, wall_slots, wall_key, wall_history, wall_rolling, forces, torques, wall_force, wall_torque, wall_work, status)
+        wall_body(wp.tid(), particle_radius, particle_mass, particle_material, wall_constants, num_planes, num_walls,
+            mesh_vertices, mesh_triangles, triangle_group, triangle_wall, v_ref, dt, max_overlap, triangle_capacity,
+            plane_point, plane_normal, wall_rotation, wall_translation, wall_enabled, wall_velocity,
+            wall_angular_velocity, wall_origin, wall_surface_velocity, positions, velocities, angular_velocities,
+            velocities_predicted, angular_velocities_predicted, candidate_count, candidate_triangle, record_count,
+            record_wall, record_key, record_normal, record_overlap, wall_slots, wall_key, wall_history, wall_rolling,
+            forces, torques, wall_force, wall_torque, wall_work, status)
 
     return wall_pass

@@ -124,7 +124,9 @@ def make_pose_kernel(scalar):
         plane_point: wp.array(dtype=vec3),  # (P,) m, world
         plane_normal: wp.array(dtype=vec3),  # (P,)
     ):
-        pose_body(wp.tid(), linear_velocity, angular_velocity, origin_at_ref, rotation_at_ref, translation_at_ref, times, enabled, plane_point_body, plane_normal_body, num_planes, step, step_slot, dt, rotation, translation, velocity, spin, origin, plane_point, plane_normal)
+        pose_body(wp.tid(), linear_velocity, angular_velocity, origin_at_ref, rotation_at_ref, translation_at_ref,
+            times, enabled, plane_point_body, plane_normal_body, num_planes, step, step_slot, dt, rotation,
+            translation, velocity, spin, origin, plane_point, plane_normal)
 
     return wall_pose
 
