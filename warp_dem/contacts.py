@@ -25,7 +25,7 @@ import warp as wp
 
 from . import diagnostics as dg
 from .model import Model
-from .threads import stage_inputs
+from .threads import make_span
 
 
 @wp.func
@@ -107,16 +107,10 @@ def _cell_index(x: Any, inv: Any, dim_x: int, dim_y: int, dim_z: int):
 
 
 @functools.cache
-def make_build_inputs(scalar):
-    """The parameters of the list build after the slot index, as a struct (``threads.stage_inputs``)."""
-    return stage_inputs(make_build_body(scalar), "BuildInputs")
-
-
-@functools.cache
 def make_build_body(scalar, history: bool = True, rolling_history: bool = False):
     """``build_body(i, ..., first)``: slot i's half list at the current positions. Slot ``first`` also
-    clears the rebuild flag and counts the build: 0 on one thread; -1 (none) in the threads' loop, where
-    the host does both before the threads resume."""
+    clears the rebuild flag and counts the build: 0 on one thread; -1 (none) on several, where each
+    thread's kernel does both (``make_build_kernel``)."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
 
     @wp.func(inline=True)
@@ -236,9 +230,12 @@ def make_build_body(scalar, history: bool = True, rolling_history: bool = False)
 
 
 @functools.cache
-def make_build_kernel(scalar, history: bool = True, rolling_history: bool = False):
-    """The list build over every slot, one thread (``make_build_body``)."""
+def make_build_kernel(scalar, history: bool = True, rolling_history: bool = False, threaded: bool = False):
+    """The list build over every slot (``make_build_body``); ``threaded``: over the span's range of slots,
+    on one of several CPU threads (threads.py), each clearing its own status word's rebuild flag (every
+    thread has read them all before) and thread 0 counting the build."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
+    Span = make_span(vec3)
     build_body = make_build_body(scalar, history, rolling_history)
 
     @wp.kernel(module="unique")
@@ -264,10 +261,22 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
         contact_rolling: wp.array(dtype=vec3),  # (N*K,) N m, rolling springs (length 1 when unused)
         position_at_build: wp.array(dtype=vec3),  # (N,) m
         status: wp.array(dtype=wp.int32),
+        span: Span,
     ):
-        build_body(wp.tid(), cell_position, cell_particle, cell_first, cell_width_inv, dim_x, dim_y, dim_z, positions,
+        i = wp.tid()
+        first = int(0)
+        if wp.static(threaded):
+            if i == 0:
+                status[dg.REBUILD] = 0
+                if span.thread == 0:
+                    status[dg.REBUILDS] = status[dg.REBUILDS] + 1
+            first = -1
+            i = span.ranges[2 * span.thread] + i
+            if i >= span.ranges[2 * span.thread + 1]:
+                return
+        build_body(i, cell_position, cell_particle, cell_first, cell_width_inv, dim_x, dim_y, dim_z, positions,
             velocities, particle_radius, radius_max, skin, inv_dt, max_overlap, capacity, neighbor_count,
-            neighbor_partner, contact_history, contact_rolling, position_at_build, status, 0)
+            neighbor_partner, contact_history, contact_rolling, position_at_build, status, first)
 
     return build_neighbors
 
@@ -334,6 +343,7 @@ class Contacts:
         self.cell = 2.0 * model.radius_max + self.skin
         self._sort_kernel = make_cell_kernel(f.scalar)
         self._kernel = make_build_kernel(f.scalar, f.friction, f.rolling_history)
+        self._span = make_span(f.vec3)()  # empty: the plain kernels run one thread over every slot
         self.cell_position = wp.zeros(n, dtype=f.vec3, device=dev)  # (N,) m, positions in the grid's cell order
         self.cell_particle = wp.zeros(n, dtype=wp.int32, device=dev)  # (N,) particle index at each sorted position
         self.grid = self.cell_first = None
@@ -368,9 +378,11 @@ class Contacts:
         """Rebuild the list at the current positions, in place, carrying the springs over (no allocation)."""
         m = self.model
         self.sort_grid(positions, status)
-        wp.launch(self._kernel, dim=m.capacity, device=m.device, inputs=self.build_args(positions, velocities, status))
+        wp.launch(self._kernel, dim=m.capacity, device=m.device,
+                  inputs=self.build_args(positions, velocities, status) + [self._span])
         if m.features.meshes:
-            wp.launch(self._candidates, dim=m.capacity, device=m.device, inputs=self.candidate_args(positions, status))
+            wp.launch(self._candidates, dim=m.capacity, device=m.device,
+                      inputs=self.candidate_args(positions, status) + [self._span])
 
     def sort_grid(self, positions: wp.array, status: wp.array) -> None:
         """The first half of a rebuild: the hash grid at the current positions, and the points in its
@@ -382,7 +394,7 @@ class Contacts:
                   outputs=[self.cell_position, self.cell_particle, self.cell_first, status])
 
     def build_args(self, positions: wp.array, velocities: wp.array, status: wp.array) -> list:
-        """The list build's arguments, in ``make_build_inputs``' field order."""
+        """The list build's arguments before its span, in the kernel's parameter order."""
         m = self.model
         s = m.features.scalar
         return [self.cell_position, self.cell_particle, self.cell_first, self.cell_width_inv, *self.dims, positions,
@@ -391,7 +403,7 @@ class Contacts:
                 self.position_at_build, status]
 
     def candidate_args(self, positions: wp.array, status: wp.array) -> list:
-        """The mesh broad phase's arguments, in ``meshes.make_candidate_inputs``' field order."""
+        """The mesh broad phase's arguments before its span, in the kernel's parameter order."""
         m, wl = self.model, self.walls
         s = m.features.scalar
         return [m.particle_radius, m.mesh_id, m.mesh_first_triangle, m.mesh_vertices, m.mesh_triangles, s(self.skin),

@@ -16,13 +16,7 @@ import functools
 import warp as wp
 
 from . import diagnostics as dg
-from .threads import make_span, stage_inputs
-
-
-@functools.cache
-def make_integrate_inputs(scalar):
-    """The parameters of the kick-drift after the slot index, as a struct (``threads.stage_inputs``)."""
-    return stage_inputs(make_integrate_body(scalar), "IntegrateInputs")
+from .threads import make_span
 
 
 @functools.cache
@@ -34,7 +28,7 @@ def make_integrate_body(scalar, rotation: bool = True, predict: bool = False, le
     so the list is also rebuilt once a sphere has moved more than skin/2 relative to a mesh, in the mesh's
     own frame (where its candidate triangles were found). ``threaded``: the kick first folds in the
     reactions that threads before this one left for slot i (threads.py). Slot 0 does the once-a-step
-    work (the step count, the walls' sums); a thread whose range lacks it has the loop do it."""
+    work (the step count, the walls' sums); a thread whose range lacks it has its kernel do it."""
     quat = wp.quatd if scalar == wp.float64 else wp.quat
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     Span = make_span(vec3)
@@ -156,12 +150,13 @@ def make_integrate_body(scalar, rotation: bool = True, predict: bool = False, le
 
 @functools.cache
 def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, leaving: bool = False,
-                          moving_meshes: bool = False):
-    """The kick-drift over every slot, one thread (``make_integrate_body``)."""
+                          moving_meshes: bool = False, threaded: bool = False):
+    """The kick-drift over every slot (``make_integrate_body``); ``threaded``: over the span's range of
+    slots, on one of several CPU threads (threads.py)."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     quat = wp.quatd if scalar == wp.float64 else wp.quat
     Span = make_span(wp.vec3d if scalar == wp.float64 else wp.vec3)
-    integrate_body = make_integrate_body(scalar, rotation, predict, leaving, moving_meshes)
+    integrate_body = make_integrate_body(scalar, rotation, predict, leaving, moving_meshes, threaded)
 
     @wp.kernel(module="unique")
     def integrate(
@@ -194,11 +189,26 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
         wall_torque: wp.array(dtype=wp.vec3d),  # (2W,) N m    [W, 2W), and start again from 0
         num_walls: int,
         status: wp.array(dtype=wp.int32),
+        span: Span,
     ):
-        integrate_body(wp.tid(), particle_inv_mass, particle_inv_inertia, gravity, wall_speed, wall_rotation,
+        i = wp.tid()
+        if wp.static(threaded):
+            lo = span.ranges[2 * span.thread]
+            hi = span.ranges[2 * span.thread + 1]
+            if i == 0 and (lo > 0 or hi == lo) and drift_dt > scalar(0.0):  # slot 0's once-a-step work
+                for k in range(num_walls):
+                    wall_force[num_walls + k] = wall_force[num_walls + k] + wall_force[k]
+                    wall_torque[num_walls + k] = wall_torque[num_walls + k] + wall_torque[k]
+                    wall_force[k] = wp.vec3d(0.0, 0.0, 0.0)
+                    wall_torque[k] = wp.vec3d(0.0, 0.0, 0.0)
+                status[dg.STEP] = status[dg.STEP] + 1
+            i = lo + i
+            if i >= hi:
+                return
+        integrate_body(i, particle_inv_mass, particle_inv_inertia, gravity, wall_speed, wall_rotation,
             wall_translation, num_planes, position_in_mesh, kick_dt, drift_dt, half_skin_sq, predict_dt,
             position_at_build, forces, torques, positions, velocities, angular_velocities, orientations,
             velocities_predicted, angular_velocities_predicted, domain_lower, domain_upper, outlet_lower,
-            outlet_upper, wall_force, wall_torque, num_walls, status, Span())
+            outlet_upper, wall_force, wall_torque, num_walls, status, span)
 
     return integrate

@@ -95,9 +95,10 @@ class Options:
         has a mesh or a moving wall (planes at rest cost nothing for it unless asked).
     threads: CPU threads that step the simulation (threads.py). None: $WARP_DEM_THREADS where set, else
         every core the process may use, one per ``threads.SLOTS_PER_THREAD`` particle slots at least (a
-        smaller scene gains nothing); one where the scene cannot use more (a CUDA device, a moving or mesh
-        wall, wall loads). An int: that many (an error where the scene cannot use them). Results agree
-        with one thread to round-off, and repeat bitwise for the same count.
+        smaller scene gains nothing); one where the run cannot use more (a CUDA device, Warp's debug
+        mode). An int: that many (an error where the run cannot use them). Results agree with one thread
+        to round-off, and repeat bitwise for the same count. Several threads always replay captured
+        graphs, one per thread (use_graph applies to one thread).
     """
 
     dt: float | None = None

@@ -205,11 +205,12 @@ class Simulation:
                          for k in (0, 1)]
         self._forces = make_force_kernel(f, predicted)
         st, c, wl = self.state, self.contacts, self.walls
+        span = th.make_span(vec3)()  # empty: the plain kernels run one thread over every slot
         self._force_args = [m.particle_radius, m.particle_mass, m.particle_material, m.pair_constants,
                             m.num_materials, s(v_ref), s(self.dt), s(self.max_overlap), st.positions, st.velocities,
                             st.angular_velocities, st.velocities_predicted, st.angular_velocities_predicted,
                             c.neighbor_count, c.neighbor_partner, c.capacity, c.contact_history, c.contact_rolling,
-                            st.forces, st.torques, self.status]
+                            st.forces, st.torques, self.status, span]
         # the wall stage (physics/wall_contacts.py): producers write contact records, a consumer applies the law
         self._wall_pass = make_wall_pass_kernel(f, predicted) if (f.walls or f.meshes) else None
         self._wall_args = [m.particle_radius, m.particle_mass, m.particle_material, m.wall_constants, m.num_planes,
@@ -220,7 +221,7 @@ class Simulation:
                            st.angular_velocities, st.velocities_predicted, st.angular_velocities_predicted,
                            c.candidate_count, c.candidate_triangle, c.record_count, c.record_wall, c.record_key,
                            c.record_normal, c.record_overlap, c.wall_slots, c.wall_key, c.wall_history, c.wall_rolling,
-                           st.forces, st.torques, wl.force, wl.torque, wl.work, self.status]
+                           st.forces, st.torques, wl.force, wl.torque, wl.work, self.status, span]
         half_skin_sq = s((0.5 * self.skin) ** 2)
 
         def integrate_args(kick, drift):
@@ -229,7 +230,7 @@ class Simulation:
                     s(0.5 * self.dt), c.position_at_build, st.forces, st.torques, st.positions, st.velocities,
                     st.angular_velocities, st.orientations, st.velocities_predicted,
                     st.angular_velocities_predicted, *self._domain, *self._outlets, wl.force, wl.torque, m.num_walls,
-                    self.status]
+                    self.status, span]
 
         # velocity Verlet: kick dt/2, drift, forces, kick dt/2 (consecutive half kicks fused); symplectic
         # Euler: kick dt with the forces of the previous positions, then drift (no closing kick)

@@ -16,7 +16,7 @@ from ..model import Features
 from .constants import contact_geometry_struct
 from .hertz_mindlin import make_contact_law
 from .rolling import make_rolling_law
-from ..threads import make_span, stage_inputs
+from ..threads import make_span
 
 
 @functools.cache
@@ -41,12 +41,6 @@ def make_particle_motion(vec3, predicted: bool = False):
 
 
 @functools.cache
-def make_pair_inputs(features: Features):
-    """The parameters of the pair pass after the slot index, as a struct (``threads.stage_inputs``)."""
-    return stage_inputs(make_pair_body(features), "PairInputs")
-
-
-@functools.cache
 def make_reaction(vec3, threaded: bool = False):
     """``react(sums, buffer, span, j, value)``: add a pair's reaction ``value`` to slot j's sum. On one
     thread (or for a j in this thread's own range) into ``sums``; a j beyond the range belongs to a later
@@ -56,7 +50,7 @@ def make_reaction(vec3, threaded: bool = False):
     @wp.func
     def react(sums: wp.array(dtype=vec3), buffer: wp.array(dtype=vec3), span: Span, j: int, value: vec3):
         if wp.static(threaded):
-            if j >= span.end:
+            if j >= span.ranges[2 * span.thread + 1]:  # beyond this thread's range
                 k = span.thread * span.slots + j
                 buffer[k] = buffer[k] + value
                 return
@@ -203,11 +197,12 @@ def make_pair_body(features: Features, predicted: bool = False, threaded: bool =
 
 
 @functools.cache
-def make_force_kernel(features: Features, predicted: bool = False):
-    """The pair pass over every slot, one thread (``make_pair_body``)."""
+def make_force_kernel(features: Features, predicted: bool = False, threaded: bool = False):
+    """The pair pass over every slot (``make_pair_body``); ``threaded``: over the span's range of slots,
+    on one of several CPU threads (threads.py)."""
     scalar, vec3, pvec = features.scalar, features.vec3, features.pair_constants
     Span = make_span(features.vec3)
-    pair_body = make_pair_body(features, predicted)
+    pair_body = make_pair_body(features, predicted, threaded)
 
     @wp.kernel(module="unique")
     def contact_forces(
@@ -232,10 +227,16 @@ def make_force_kernel(features: Features, predicted: bool = False):
         forces: wp.array(dtype=vec3),  # (N,) N, accumulated
         torques: wp.array(dtype=vec3),  # (N,) N m, accumulated
         status: wp.array(dtype=wp.int32),
+        span: Span,
     ):
-        pair_body(wp.tid(), particle_radius, particle_mass, particle_material, pair_constants, num_materials, v_ref,
+        i = wp.tid()
+        if wp.static(threaded):
+            i = span.ranges[2 * span.thread] + i
+            if i >= span.ranges[2 * span.thread + 1]:
+                return
+        pair_body(i, particle_radius, particle_mass, particle_material, pair_constants, num_materials, v_ref,
             dt, max_overlap, positions, velocities, angular_velocities, velocities_predicted,
             angular_velocities_predicted, neighbor_count, neighbor_partner, capacity, contact_history,
-            contact_rolling, forces, torques, status, Span())
+            contact_rolling, forces, torques, status, span)
 
     return contact_forces

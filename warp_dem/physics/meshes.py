@@ -23,7 +23,7 @@ import functools
 import warp as wp
 
 from .. import diagnostics as dg
-from ..threads import stage_inputs
+from ..threads import make_span
 
 
 @functools.cache
@@ -73,12 +73,6 @@ def make_closest_point(scalar):
         return out
 
     return closest_point_triangle
-
-
-@functools.cache
-def make_candidate_inputs(scalar):
-    """The parameters of the mesh broad phase after the slot index, as a struct (``threads.stage_inputs``)."""
-    return stage_inputs(make_candidates_body(scalar), "CandidateInputs")
 
 
 @functools.cache
@@ -145,9 +139,11 @@ def make_candidates_body(scalar, moving: bool = False):
 
 
 @functools.cache
-def make_candidates_kernel(scalar, moving: bool = False):
-    """The mesh broad phase over every sphere (``make_candidates_body``)."""
+def make_candidates_kernel(scalar, moving: bool = False, threaded: bool = False):
+    """The mesh broad phase over every sphere (``make_candidates_body``); ``threaded``: over the span's
+    range of slots, on one of several CPU threads (threads.py)."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
+    Span = make_span(vec3)
     quat = wp.quatd if scalar == wp.float64 else wp.quat
     candidates_body = make_candidates_body(scalar, moving)
 
@@ -171,8 +167,14 @@ def make_candidates_kernel(scalar, moving: bool = False):
         candidate_triangle: wp.array(dtype=wp.int32),  # (N*K_T,) global triangle index
         position_in_mesh: wp.array(dtype=vec3),  # (N*M,) m, the centre in each mesh's frame at this build
         status: wp.array(dtype=wp.int32),
+        span: Span,
     ):
-        candidates_body(wp.tid(), particle_radius, mesh_id, mesh_first_triangle, mesh_vertices, mesh_triangles, skin,
+        i = wp.tid()
+        if wp.static(threaded):
+            i = span.ranges[2 * span.thread] + i
+            if i >= span.ranges[2 * span.thread + 1]:
+                return
+        candidates_body(i, particle_radius, mesh_id, mesh_first_triangle, mesh_vertices, mesh_triangles, skin,
             positions, wall_rotation, wall_translation, num_planes, capacity, candidate_count, candidate_triangle,
             position_in_mesh, status)
 

@@ -32,7 +32,7 @@ from .. import diagnostics as dg
 from .forces import make_particle_motion
 from .meshes import make_closest_point
 from .walls import make_wall_contact, make_wall_load
-from ..threads import stage_inputs
+from ..threads import make_span
 
 
 @functools.cache
@@ -232,12 +232,6 @@ def make_wall_consumer(features, predicted: bool = False):
 
 
 @functools.cache
-def make_wall_inputs(features):
-    """The parameters of the wall stage after the slot index, as a struct (``threads.stage_inputs``)."""
-    return stage_inputs(make_wall_body(features), "WallInputs")
-
-
-@functools.cache
 def make_wall_body(features, predicted: bool = False):
     """``wall_body(i, io)``: sphere i's wall stage, the producers the scene's walls need, then the
     consumer. It writes only slot i's rows (and the walls' loads, summed where the scene asks for them)."""
@@ -346,9 +340,11 @@ def make_wall_body(features, predicted: bool = False):
 
 
 @functools.cache
-def make_wall_pass_kernel(features, predicted: bool = False):
-    """The wall stage over every sphere, one thread (``make_wall_body``)."""
+def make_wall_pass_kernel(features, predicted: bool = False, threaded: bool = False):
+    """The wall stage over every sphere (``make_wall_body``); ``threaded``: over the span's range of
+    slots, on one of several CPU threads (threads.py)."""
     scalar, vec3, quat, pvec = features.scalar, features.vec3, features.quat, features.pair_constants
+    Span = make_span(vec3)
     wall_body = make_wall_body(features, predicted)
 
     @wp.kernel(module="unique")
@@ -404,8 +400,14 @@ def make_wall_pass_kernel(features, predicted: bool = False):
         wall_torque: wp.array(dtype=wp.vec3d),  # (2W,) N m about the wall's origin
         wall_work: wp.array(dtype=wp.float64),  # (1,) J done on the spheres by moving walls
         status: wp.array(dtype=wp.int32),
+        span: Span,
     ):
-        wall_body(wp.tid(), particle_radius, particle_mass, particle_material, wall_constants, num_planes, num_walls,
+        i = wp.tid()
+        if wp.static(threaded):
+            i = span.ranges[2 * span.thread] + i
+            if i >= span.ranges[2 * span.thread + 1]:
+                return
+        wall_body(i, particle_radius, particle_mass, particle_material, wall_constants, num_planes, num_walls,
             mesh_vertices, mesh_triangles, triangle_group, triangle_wall, v_ref, dt, max_overlap, triangle_capacity,
             plane_point, plane_normal, wall_rotation, wall_translation, wall_enabled, wall_velocity,
             wall_angular_velocity, wall_origin, wall_surface_velocity, positions, velocities, angular_velocities,

@@ -16,14 +16,6 @@ import functools
 import numpy as np
 import warp as wp
 
-from ..threads import stage_inputs
-
-
-
-@functools.cache
-def make_pose_inputs(scalar):
-    """The parameters of the pose stage after the slot index, as a struct (``threads.stage_inputs``)."""
-    return stage_inputs(make_pose_body(scalar), "PoseInputs")
 
 
 @functools.cache
@@ -239,7 +231,7 @@ class WallState:
         wp.launch(self._kernel, dim=max(m.num_walls, 1), device=m.device, inputs=self.pose_args(status, step_slot))
 
     def pose_args(self, status, step_slot: int) -> list:
-        """The pose stage's arguments, in ``make_pose_inputs``' field order."""
+        """The pose kernel's arguments, in its parameter order."""
         m = self.model
         return [self.linear_velocity, self.angular_velocity, self.origin_at_ref, self.rotation_at_ref,
                 self.translation_at_ref, self.times, self.enabled, m.plane_point_body, m.plane_normal_body,
