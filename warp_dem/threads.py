@@ -41,9 +41,9 @@ from . import diagnostics as dg
 #: fewer than 1,000 were not measured, so a scene below that stays on one thread
 SLOTS_PER_THREAD = 500
 
-#: a thread's launches cover at most this share of the slots over an even split (dim D = 1.5 N / T):
+#: a thread's launches cover at most this share of the slots over an even split (dim D = 1.25 N / T):
 #: the ranges are balanced by work within that, and the unused part of a launch costs an empty task
-SPAN_SLACK = 1.5
+SPAN_SLACK = 1.25
 
 
 @functools.cache
