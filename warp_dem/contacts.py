@@ -51,8 +51,11 @@ def _wrap(c: int, dim: int):
 
 
 @functools.cache
-def make_cell_kernel(scalar):
+def make_cell_kernel(scalar, threaded: bool = False):
+    """The grid's points in its cell order, and where each cell begins; ``threaded``: the span's range of
+    sorted positions, on one of several CPU threads (threads.py)."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
+    Span = make_span(vec3)
 
     @wp.kernel(module="unique")
     def sort_by_cell(
@@ -66,11 +69,17 @@ def make_cell_kernel(scalar):
         cell_particle: wp.array(dtype=wp.int32),  # (N,) particle at each sorted position
         cell_first: wp.array(dtype=wp.int32),  # (C+1,) first sorted position of each hash cell (C: end)
         status: wp.array(dtype=wp.int32),
+        span: Span,
     ):
         # The grid sorts its points by hash cell (Warp's hashgrid.h: cell = (z*dim_y + y)*dim_x + x of the
         # wrapped cell coordinates). Thread k stores sorted point k and marks where the cells between
-        # its predecessor's and its own begin: disjoint writes, so any launch order gives the same array.
+        # its predecessor's and its own begin: disjoint writes, so any launch order (or split of k among
+        # threads) gives the same array.
         k = wp.tid()
+        if wp.static(threaded):
+            k = span.ranges[2 * span.thread] + k
+            if k >= span.ranges[2 * span.thread + 1]:
+                return
         j = wp.hash_grid_point_id(grid, k)
         active = status[dg.ACTIVE]
         # inactive slots [active, N) are parked in the last cell (Contacts.park) and the grid's sort is
@@ -390,8 +399,12 @@ class Contacts:
         m = self.model
         self.grid.build(positions, self.cell)
         wp.launch(self._sort_kernel, dim=m.capacity, device=m.device,
-                  inputs=[self.grid.id, positions, self.cell_width_inv, *self.dims],
-                  outputs=[self.cell_position, self.cell_particle, self.cell_first, status])
+                  inputs=self.sort_args(positions, status) + [self._span])
+
+    def sort_args(self, positions: wp.array, status: wp.array) -> list:
+        """The cell sort's arguments before its span (``make_cell_kernel``)."""
+        return [self.grid.id, positions, self.cell_width_inv, *self.dims, self.cell_position, self.cell_particle,
+                self.cell_first, status]
 
     def build_args(self, positions: wp.array, velocities: wp.array, status: wp.array) -> list:
         """The list build's arguments before its span, in the kernel's parameter order."""

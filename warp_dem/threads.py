@@ -15,16 +15,16 @@ same functions over struct fields ran them 10 % slower: the strides of arrays in
 known to the compiler).
 
 What each stage may touch, so that no two threads write one word:
-- integrate, build, the mesh broad phase, the wall pass: slot i writes only slot i's rows; the walls'
-  poses, the hash grid and its cell sort are done by thread 0 alone, between two meetings; threads
-  after the first sum the walls' loads and work into their own arrays, added to the simulation's on
-  the host after each block;
+- integrate, build, the mesh broad phase, the wall pass: slot i writes only slot i's rows; the cell
+  sort's position k writes only its own rows and cells; the walls' poses and the hash grid are done by
+  thread 0 alone, between two meetings; threads after the first sum the walls' loads and work into
+  their own arrays, added to the simulation's on the host after each block;
 - the pair pass: thread t computes the pairs (i, j > i) of its own i; the reaction on a j in its own
   range goes to ``forces[j]``, on a j beyond it to thread t's own reaction buffer (``Span``), which the
   owner of j folds into ``forces[j]`` at its next kick (ranges are in ascending order, so only threads
   after t receive thread t's reactions);
 - the status word: each thread writes its own copy, merged (max; min for the error step) on the host;
-  a rebuild is decided by every thread alike from all the copies' flags (``make_decide_kernel``).
+  a rebuild is decided by every thread alike from all the copies' flags (``decide_kernel``).
 The sums over a particle's pairs are then added in another order than on one thread, so results agree
 with one thread to round-off, not bitwise; for a given thread count they are bitwise reproducible.
 """
@@ -126,7 +126,7 @@ class ThreadedSteps:
     def __init__(self, sim, threads: int, inputs: dict):
         from concurrent.futures import ThreadPoolExecutor
 
-        from .contacts import make_build_kernel
+        from .contacts import make_build_kernel, make_cell_kernel
         from .integrate import make_integrate_kernel
         from .physics.forces import make_force_kernel
         from .physics.meshes import make_candidates_kernel
@@ -142,6 +142,7 @@ class ThreadedSteps:
         pair = make_force_kernel(f, predicted, threaded=True)
         wall = make_wall_pass_kernel(f, predicted, threaded=True) if inputs["wall"] is not None else None
         build = make_build_kernel(f.scalar, f.friction, f.rolling_history, threaded=True)
+        sort = make_cell_kernel(f.scalar, threaded=True)
         mesh = make_candidates_kernel(f.scalar, f.moving_walls, threaded=True) if f.meshes else None
         self.status_all = wp.zeros(T * dg.SIZE, dtype=wp.int32, device=dev)  # (T*SIZE,) each thread's status word
         self.words = [self.status_all[t * dg.SIZE:(t + 1) * dg.SIZE] for t in range(T)]
@@ -177,15 +178,18 @@ class ThreadedSteps:
             forces = [launch(pair, own(inputs["pair"], t, word, span), d)]
             if wall is not None:
                 forces.append(launch(wall, own(inputs["wall"], t, word, span), d))
+            cells = launch(sort, c.sort_args(st.positions, word) + [span], d)
             lists = [launch(build, c.build_args(st.positions, st.velocities, word) + [span], d)]
             if mesh is not None:
                 lists.append(launch(mesh, c.candidate_args(st.positions, word) + [span], d))
             meeting = launch(meet_kernel, [self.arrivals, self.rounds, t, T], 1)
             decide = launch(decide_kernel, [self.status_all, T, self.decisions[t]], 1)
 
-            def rebuild(t=t, word=word, lists=lists, meeting=meeting):
-                if t == 0:  # the hash grid and the cell sort, once (the others wait at the meeting)
-                    c.sort_grid(st.positions, word)
+            def rebuild(t=t, cells=cells, lists=lists, meeting=meeting):
+                if t == 0:  # the hash grid, once (the others wait at the meeting)
+                    c.grid.build(st.positions, c.cell)
+                meeting.launch()
+                cells.launch()  # the points in the grid's cell order: each thread a range of them
                 meeting.launch()
                 for cmd in lists:
                     cmd.launch()
