@@ -27,7 +27,7 @@ def make_integrate_body(scalar, rotation: bool = True, predict: bool = False, le
     status[LEAVING] (the host removes the sphere at the next check). ``moving_meshes``: a mesh wall moves,
     so the list is also rebuilt once a sphere has moved more than skin/2 relative to a mesh, in the mesh's
     own frame (where its candidate triangles were found). ``threaded``: the kick first folds in the
-    reactions that threads before this one left for slot i (threads.py). Slot 0 does the once-a-step
+    reactions that the pair passes of other threads left for slot i (threads.py). Slot 0 does the once-a-step
     work (the step count, the walls' sums); a thread whose range lacks it has its kernel do it."""
     quat = wp.quatd if scalar == wp.float64 else wp.quat
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
@@ -80,14 +80,15 @@ def make_integrate_body(scalar, rotation: bool = True, predict: bool = False, le
             return
         f = forces[i]
         t = torques[i]
-        if wp.static(threaded):  # the reactions of earlier threads' pairs, in thread order
-            for k in range(span.thread):
-                r = k * span.slots + i
-                f = f + span.reaction_force[r]
-                t = t + span.reaction_torque[r]
-                span.reaction_force[r] = vec3(zero, zero, zero)
-                span.reaction_torque[r] = vec3(zero, zero, zero)
-            if span.thread > 0 and drift_dt == zero:  # a closing kick: the next opening one reads them
+        if wp.static(threaded):  # the reactions of the pairs of threads whose pair range ends before i
+            for k in range(span.ranges.shape[0] // 2 - 1):
+                if i >= span.ranges[2 * k + 1]:  # (in thread order)
+                    r = k * span.slots + i
+                    f = f + span.reaction_force[r]
+                    t = t + span.reaction_torque[r]
+                    span.reaction_force[r] = vec3(zero, zero, zero)
+                    span.reaction_torque[r] = vec3(zero, zero, zero)
+            if drift_dt == zero:  # a closing kick: the next opening one reads them
                 forces[i] = f
                 torques[i] = t
         a = f * particle_inv_mass[i] + gravity[0]
@@ -193,8 +194,8 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
     ):
         i = wp.tid()
         if wp.static(threaded):
-            lo = span.ranges[2 * span.thread]
-            hi = span.ranges[2 * span.thread + 1]
+            lo = span.kick_ranges[2 * span.thread]
+            hi = span.kick_ranges[2 * span.thread + 1]
             if i == 0 and (lo > 0 or hi == lo) and drift_dt > scalar(0.0):  # slot 0's once-a-step work
                 for k in range(num_walls):
                     wall_force[num_walls + k] = wall_force[num_walls + k] + wall_force[k]

@@ -41,9 +41,10 @@ from . import diagnostics as dg
 #: fewer than 1,000 were not measured, so a scene below that stays on one thread
 SLOTS_PER_THREAD = 500
 
-#: a thread's launches cover at most this share of the slots over an even split (dim D = 1.25 N / T):
-#: the ranges are balanced by work within that, and the unused part of a launch costs an empty task
-SPAN_SLACK = 1.25
+#: a thread's launches cover at most this multiple of an even split of the slots (dim D = 2 N / T): the
+#: ranges are balanced by work within that (at the start of a pour one thread may need 0.6 of the
+#: slots), and the unused part of a launch costs an empty task (0.4 ns a slot)
+SPAN_SLACK = 2.0
 
 
 @functools.cache
@@ -57,8 +58,10 @@ def make_span(vec3):
         thread: int  # t, this thread's index
         slots: int  # N, the stride of the per-thread reaction buffers
         ranges: wp.array(dtype=wp.int32)  # (2T,) [lo, hi) of each thread's slots, set before each block
+        kick_ranges: wp.array(dtype=wp.int32)  # (2T,) the same for the kick-drift (``ThreadedSteps._ranges``)
         reaction_force: wp.array(dtype=vec3)  # (T*N,) N: [t*N, (t+1)*N) thread t's reactions on others' slots
         reaction_torque: wp.array(dtype=vec3)  # (T*N,) N m
+        touching: wp.array(dtype=wp.int32)  # (N,) slot i's pairs in contact at its last pair pass
 
     return Span
 
@@ -150,6 +153,8 @@ class ThreadedSteps:
         self.reaction_force = wp.zeros(T * n, dtype=f.vec3, device=dev)  # (T*N,) N, reactions for later threads
         self.reaction_torque = wp.zeros(T * n, dtype=f.vec3, device=dev)  # (T*N,) N m
         self.slot_ranges = wp.zeros(2 * T, dtype=wp.int32, device=dev)  # (2T,) [lo, hi) of each thread
+        self.kick_ranges = wp.zeros(2 * T, dtype=wp.int32, device=dev)  # (2T,) the same, for the kicks
+        self.touching = wp.zeros(n, dtype=wp.int32, device=dev)  # (N,) pairs in contact (the work estimate)
         self.arrivals = wp.zeros(1, dtype=wp.int32, device=dev)  # the barrier's count of arrivals
         self.rounds = wp.zeros(T, dtype=wp.int32, device=dev)  # (T,) each thread's arrivals
         # (T-1, ...) the walls' loads and work of threads 1.. (thread 0 adds into the simulation's own)
@@ -172,6 +177,7 @@ class ThreadedSteps:
         for t, word in enumerate(self.words):
             span = make_span(f.vec3)()
             span.thread, span.slots, span.ranges = t, n, self.slot_ranges
+            span.kick_ranges, span.touching = self.kick_ranges, self.touching
             span.reaction_force, span.reaction_torque = self.reaction_force, self.reaction_torque
             d = self.dim
             kicks = {k: launch(kick, own(inputs[k], t, word, span), d) for k in ("open", "mid", "close")}
@@ -217,15 +223,30 @@ class ThreadedSteps:
                 graphs[name] = cap.graph
             self.graphs.append(graphs)
         self.pool = ThreadPoolExecutor(T, thread_name_prefix="warp_dem-step")
-        self.ranges = self._ranges()  # (lo, hi) of each thread's slots, as of the last block
+        # (lo, hi) of each thread's slots as of the last block: its pairs and walls; its kicks
+        self.ranges, self.kicks = self._ranges()
 
-    def _ranges(self) -> list[tuple[int, int]]:
-        """Contiguous ranges of the active slots with about equal work each: a slot costs its listed pairs
-        plus two (its kick and walls), by the list of the last build; each edge at the slot boundary
-        nearest its share, then moved so that no range is longer than a launch (``dim``). A range may
-        be empty (fewer slots than threads)."""
-        a, T, d = self.sim.population.active, self.threads, self.dim
-        cost = np.concatenate([[0], np.cumsum(self.sim.contacts.neighbor_count.numpy()[:a].astype(np.int64) + 2)])
+    def _ranges(self) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+        """Contiguous ranges of the active slots, one a thread: for the pair and wall stages (and the list
+        build), about equal work each, by the last pair pass (a sphere: 1, a pair in contact: 1, a
+        listed pair not in contact: 1/8, a wall contact: 1; measured at 10,000 spheres: a sphere's kick,
+        wall test and loop cost about 45 ns, a pair in contact 45 ns, one not in contact 6 ns); for the
+        kick-drift, equal numbers of slots, a slot that folds in another thread's reactions counting
+        1.12 (from the threads' waits at their meetings). Each edge at the slot boundary nearest its share, then moved
+        so that no range is longer than a launch (``dim``). A range may be empty."""
+        a, c = self.sim.population.active, self.sim.contacts
+        listed = np.minimum(c.neighbor_count.numpy()[:a], c.capacity).astype(np.float64)
+        work = 1.0 + listed / 8.0 + self.touching.numpy()[:a]
+        if len(c.record_count) == len(self.touching):
+            work += c.record_count.numpy()[:a]
+        pairs = self._split(np.concatenate([[0.0], np.cumsum(work)]))
+        # a kick folds in one reaction buffer for each pair range that ends before its slot (+12 %)
+        folds = np.searchsorted([hi for _, hi in pairs[:-1]], np.arange(a), side="right")
+        return pairs, self._split(np.concatenate([[0.0], np.cumsum(1.0 + 0.12 * folds)]))
+
+    def _split(self, cost: np.ndarray) -> list[tuple[int, int]]:
+        """``_ranges``' edges for the cumulative work ``cost`` (a + 1,) of the first a slots."""
+        a, T, d = len(cost) - 1, self.threads, self.dim
         edges = [0]
         for t in range(1, T):
             share = cost[-1] * t / T
@@ -250,8 +271,9 @@ class ThreadedSteps:
 
     def advance(self, k: int) -> None:
         """k steps: each thread replays its graphs (opening step, blocks, middle steps, closing kick)."""
-        ranges = self.ranges = self._ranges()
-        self.slot_ranges.numpy()[:] = np.array(ranges, dtype=np.int32).ravel()  # (a view: host memory)
+        self.ranges, self.kicks = self._ranges()
+        self.slot_ranges.numpy()[:] = np.array(self.ranges, dtype=np.int32).ravel()  # (a view: host memory)
+        self.kick_ranges.numpy()[:] = np.array(self.kicks, dtype=np.int32).ravel()
         main = self.sim.status.numpy()
         for word in self.words:  # every thread starts from the simulation's status word
             word.numpy()[:] = main
