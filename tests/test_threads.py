@@ -88,7 +88,7 @@ def test_the_same_thread_count_repeats_bitwise():
 
 def test_rebuilds_inside_a_block_on_two_threads():
     """The pour's first 1,200 steps: the lattice falls and lands, the list is rebuilt inside the blocks
-    (the threads leave their loop, the grid is sorted on the host, they resume at the list build)."""
+    (inside each thread's graph: thread 0 builds the hash grid, each sorts and lists its own range)."""
     n = 2000
     sims = [wd.Simulation(benchmark_scene("pour", *pour_lattice(n)), dt=POUR_DT, precision="float64", threads=t,
                           check_every=600) for t in (1, 2)]
@@ -99,6 +99,47 @@ def test_rebuilds_inside_a_block_on_two_threads():
     assert len(one.touching_pairs()) > 300  # it landed
     assert np.abs(one.get("positions") - two.get("positions")).max() < 1e-13
     assert np.array_equal(one.ids(), two.ids())
+
+
+def test_a_resumed_run_on_two_threads_repeats_the_bits_of_the_run_it_continues(tmp_path):
+    """The threads' ranges follow from the state alone (the listed and touching pairs), so a checkpoint
+    restores them: 300 + 300 steps across a save and load give the bits of 600 steps."""
+    scene = benchmark_scene("pour", *pour_lattice(2000))
+    whole = wd.Simulation(scene, dt=POUR_DT, threads=2, check_every=150)
+    whole.step(600)
+    first = wd.Simulation(scene, dt=POUR_DT, threads=2, check_every=150)
+    first.step(300)
+    first.save(tmp_path / "run.npz")
+    resumed = wd.Simulation.load(tmp_path / "run.npz")
+    assert resumed.threads == 2
+    resumed.step(300)
+    assert whole.rebuilds == resumed.rebuilds > 5
+    assert _digest(whole) == _digest(resumed)
+
+
+def test_the_ranges_follow_the_work_and_fit_a_launch():
+    """Pair ranges split the work (a sphere 1, a pair in contact 1, a listed one not in contact 1/8), kick
+    ranges the slots; where the work sits in a few slots the split stops at the launch's size."""
+    sim = wd.Simulation(_packed_bed(), precision="float64", threads=2)
+    ts = sim._threaded
+    a = sim.population.active
+    assert ts.dim == a  # 2 N / T slots a launch, for T = 2
+    (lo0, hi0), (lo1, hi1) = ts.ranges
+    assert lo0 == 0 and hi0 == lo1 and hi1 == a
+    x = sim.state.positions.numpy()
+    i, _ = sim.contacts.touching_pairs(x)
+    listed = np.minimum(sim.contacts.neighbor_count.numpy()[:a], sim.contacts.capacity)
+    work = 1.0 + listed / 8.0 + np.bincount(i, minlength=a)[:a]
+    assert abs(work[:hi0].sum() - work[hi0:].sum()) <= work.max()  # each edge at its nearest slot
+    (k0, k1), (_, k2) = ts.kicks
+    kick = np.where(np.arange(a) < hi0, 1.0, 1.12)  # thread 1's slots fold in thread 0's reactions
+    assert k0 == 0 and k2 == a and abs(kick[:k1].sum() - kick[k1:].sum()) <= 1.12
+    skewed = np.concatenate([[0.0], np.cumsum(np.where(np.arange(a) < 10, 1e6, 1.0))])
+    (_, e), _ = ts._split(skewed)
+    assert e == 5  # half the work lies in the first 5 slots (10 hold nearly all of it)
+    ts.dim = a // 2 + 5  # a launch of about half the slots: the split moves to fit it
+    (_, e), (_, end) = ts._split(skewed)
+    assert e == a - ts.dim and end == a
 
 
 def test_particles_come_and_go_on_two_threads():

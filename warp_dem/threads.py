@@ -61,7 +61,6 @@ def make_span(vec3):
         kick_ranges: wp.array(dtype=wp.int32)  # (2T,) the same for the kick-drift (``ThreadedSteps._ranges``)
         reaction_force: wp.array(dtype=vec3)  # (T*N,) N: [t*N, (t+1)*N) thread t's reactions on others' slots
         reaction_torque: wp.array(dtype=vec3)  # (T*N,) N m
-        touching: wp.array(dtype=wp.int32)  # (N,) slot i's pairs in contact at its last pair pass
 
     return Span
 
@@ -84,6 +83,35 @@ def meet(arrivals: wp.array(dtype=wp.int32), rounds: wp.array(dtype=wp.int32), m
 @wp.kernel
 def meet_kernel(arrivals: wp.array(dtype=wp.int32), rounds: wp.array(dtype=wp.int32), me: int, threads: int):
     meet(arrivals, rounds, me, threads)
+
+
+@functools.cache
+def make_touching_kernel(scalar, vec3):
+    """touching[i]: slot i's listed pairs in contact, by the pair pass's own test (the threads' work
+    estimate: a function of the state alone, so a resumed run splits its slots as the run it continues)."""
+
+    @wp.kernel(module="unique")
+    def count_touching(
+        positions: wp.array(dtype=vec3),  # (N,) m
+        particle_radius: wp.array(dtype=scalar),  # (N,) m
+        neighbor_count: wp.array(dtype=wp.int32),  # (N,)
+        neighbor_partner: wp.array(dtype=wp.int32),  # (N*K,)
+        capacity: int,  # K
+        touching: wp.array(dtype=wp.int32),  # (N,) out
+    ):
+        i = wp.tid()
+        x = positions[i]
+        ri = particle_radius[i]
+        n = int(0)
+        for k in range(wp.min(neighbor_count[i], capacity)):
+            j = neighbor_partner[i * capacity + k]
+            reach = ri + particle_radius[j]
+            dist_sq = wp.length_sq(positions[j] - x)
+            if dist_sq < reach * reach and dist_sq > scalar(0.0):
+                n += 1
+        touching[i] = n
+
+    return count_touching
 
 
 @wp.kernel
@@ -155,6 +183,7 @@ class ThreadedSteps:
         self.slot_ranges = wp.zeros(2 * T, dtype=wp.int32, device=dev)  # (2T,) [lo, hi) of each thread
         self.kick_ranges = wp.zeros(2 * T, dtype=wp.int32, device=dev)  # (2T,) the same, for the kicks
         self.touching = wp.zeros(n, dtype=wp.int32, device=dev)  # (N,) pairs in contact (the work estimate)
+        self.count = make_touching_kernel(f.scalar, f.vec3)
         self.arrivals = wp.zeros(1, dtype=wp.int32, device=dev)  # the barrier's count of arrivals
         self.rounds = wp.zeros(T, dtype=wp.int32, device=dev)  # (T,) each thread's arrivals
         # (T-1, ...) the walls' loads and work of threads 1.. (thread 0 adds into the simulation's own)
@@ -177,7 +206,7 @@ class ThreadedSteps:
         for t, word in enumerate(self.words):
             span = make_span(f.vec3)()
             span.thread, span.slots, span.ranges = t, n, self.slot_ranges
-            span.kick_ranges, span.touching = self.kick_ranges, self.touching
+            span.kick_ranges = self.kick_ranges
             span.reaction_force, span.reaction_torque = self.reaction_force, self.reaction_torque
             d = self.dim
             kicks = {k: launch(kick, own(inputs[k], t, word, span), d) for k in ("open", "mid", "close")}
@@ -228,17 +257,17 @@ class ThreadedSteps:
 
     def _ranges(self) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
         """Contiguous ranges of the active slots, one a thread: for the pair and wall stages (and the list
-        build), about equal work each, by the last pair pass (a sphere: 1, a pair in contact: 1, a
-        listed pair not in contact: 1/8, a wall contact: 1; measured at 10,000 spheres: a sphere's kick,
-        wall test and loop cost about 45 ns, a pair in contact 45 ns, one not in contact 6 ns); for the
+        build), about equal work each, by the pairs in contact now (a sphere: 1, a pair in contact: 1, a
+        listed pair not in contact: 1/8; measured at 10,000 spheres: a sphere's kick, wall test and loop
+        cost about 45 ns, a pair in contact 45 ns, one not in contact 6 ns); for the
         kick-drift, equal numbers of slots, a slot that folds in another thread's reactions counting
-        1.12 (from the threads' waits at their meetings). Each edge at the slot boundary nearest its share, then moved
-        so that no range is longer than a launch (``dim``). A range may be empty."""
-        a, c = self.sim.population.active, self.sim.contacts
+        1.12 (from the threads' waits at their meetings). Each edge at the slot boundary nearest its
+        share, then moved so that no range is longer than a launch (``dim``). A range may be empty."""
+        a, c, m = self.sim.population.active, self.sim.contacts, self.sim.model
+        wp.launch(self.count, dim=a, device=self.sim.device, inputs=[self.sim.state.positions, m.particle_radius,
+                  c.neighbor_count, c.neighbor_partner, c.capacity], outputs=[self.touching])
         listed = np.minimum(c.neighbor_count.numpy()[:a], c.capacity).astype(np.float64)
         work = 1.0 + listed / 8.0 + self.touching.numpy()[:a]
-        if len(c.record_count) == len(self.touching):
-            work += c.record_count.numpy()[:a]
         pairs = self._split(np.concatenate([[0.0], np.cumsum(work)]))
         # a kick folds in one reaction buffer for each pair range that ends before its slot (+12 %)
         folds = np.searchsorted([hi for _, hi in pairs[:-1]], np.arange(a), side="right")

@@ -116,7 +116,6 @@ def make_pair_body(features: Features, predicted: bool = False, threaded: bool =
         f_i = vec3(zero, zero, zero)
         t_i = vec3(zero, zero, zero)
         base = i * capacity
-        touching = int(0)
         for k in range(wp.min(neighbor_count[i], capacity)):
             j = neighbor_partner[base + k]
             d = positions[j] - x
@@ -134,7 +133,6 @@ def make_pair_body(features: Features, predicted: bool = False, threaded: bool =
                     if wp.length_sq(contact_rolling[base + k]) > zero:
                         contact_rolling[base + k] = xi_zero
                 continue
-            touching += 1
             dist = wp.sqrt(dist_sq)
             overlap = reach - dist
             n = d / dist
@@ -194,8 +192,6 @@ def make_pair_body(features: Features, predicted: bool = False, threaded: bool =
         wp.atomic_add(forces, i, f_i)
         if wp.static(friction or rolling):
             wp.atomic_add(torques, i, t_i)
-        if wp.static(threaded):  # the work estimate that balances the threads' ranges
-            span.touching[i] = touching
 
     return pair_body
 
