@@ -316,3 +316,28 @@ def test_interrupted_frame_is_not_half_written(tmp_path, monkeypatch):
     pi = UsdGeom.PointInstancer(stage.GetPrimAtPath("/World/Particles"))
     for attr in (pi.GetPositionsAttr(), pi.GetOrientationsAttr(), pi.GetVelocitiesAttr()):
         assert attr.GetTimeSamples() == [0.0]
+
+
+def test_an_interrupt_between_a_clip_and_its_listing_keeps_every_frame(tmp_path, monkeypatch):
+    """Ctrl-C (or SIGTERM) inside a save, after the clip was written but before the root lists it: the
+    writer's close must list it, so the file holds every frame the writer counted (a demo once said
+    "saved 220 frames" of a file that held 210)."""
+    path = tmp_path / "run.usdc"
+    frames = _random_frames(np.random.default_rng(9), f=4)
+    with pytest.raises(KeyboardInterrupt):
+        with UsdWriter(path, np.ones(N), save_every=2) as w:
+            for i in range(3):
+                w.write_frame(*(a[i] for a in frames))  # saves at the first and second frames
+            real = w._author_clips
+            calls = []
+
+            def interrupted():
+                calls.append(1)
+                if len(calls) == 1:
+                    raise KeyboardInterrupt
+                real()
+
+            monkeypatch.setattr(w, "_author_clips", interrupted)
+            w.write_frame(*(a[3] for a in frames))  # the fourth frame's save: its clip written, then Ctrl-C
+    assert len(calls) == 2  # close() listed the clip
+    assert w.frames == 4 and read_usd(path)["frames"] == 4

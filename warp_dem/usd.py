@@ -392,8 +392,9 @@ class UsdWriter:
             layers = [layer] if self._manifest is None else [self._manifest, layer]
             self._manifest = Usd.ClipsAPI.GenerateClipManifestFromLayers(layers, Sdf.Path("/World"))
             _export(self._manifest, self._clips / "manifest.usda")
-        self._clip_starts.append(self._block[0][0])
-        self._block, self._block_bytes = [], 0
+        # one assignment (no call between its stores, so no signal handler runs between them): a Ctrl-C
+        # before it leaves the block to be written again, never listed twice or lost
+        self._clip_starts, self._block, self._block_bytes = self._clip_starts + [self._block[0][0]], [], 0
 
     def _author_clips(self):
         """The root's list of clips: clip k active from its first frame; clip time = stage time."""
@@ -411,6 +412,7 @@ class UsdWriter:
         directory, flushed, then renamed onto its target."""
         if self._block:
             self._write_clip()
+        if self._clip_starts:  # always: a save interrupted after its clip was written still lists it
             self._author_clips()
         self._stage.SetEndTimeCode(float(max(self._frames - 1, 0)))
         _export(self._stage.GetRootLayer(), self._path)
