@@ -116,15 +116,16 @@ def _cell_index(x: Any, inv: Any, dim_x: int, dim_y: int, dim_z: int):
 
 
 @functools.cache
-def make_build_body(scalar, history: bool = True, rolling_history: bool = False):
-    """``build_body(i, ..., first)``: slot i's half list at the current positions. Slot ``first`` also
-    clears the rebuild flag and counts the build: 0 on one thread; -1 (none) on several, where each
-    thread's kernel does both (``make_build_kernel``)."""
+def make_build_kernel(scalar, history: bool = True, rolling_history: bool = False, threaded: bool = False):
+    """The list build over every slot at the current positions (on one thread slot 0 also clears the
+    rebuild flag and counts the build); ``threaded``: over the span's range of slots, on one of several
+    CPU threads (threads.py), each clearing its own status word's rebuild flag (every thread has read
+    them all before) and thread 0 counting the build."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
+    Span = make_span(vec3)
 
-    @wp.func(inline=True)
-    def build_body(
-        i: int,
+    @wp.kernel(module="unique")
+    def build_neighbors(
         cell_position: wp.array(dtype=vec3),  # (N,) m, in the grid's sorted order
         cell_particle: wp.array(dtype=wp.int32),  # (N,)
         cell_first: wp.array(dtype=wp.int32),  # (C+1,)
@@ -146,8 +147,19 @@ def make_build_body(scalar, history: bool = True, rolling_history: bool = False)
         contact_rolling: wp.array(dtype=vec3),  # (N*K,) N m, rolling springs (length 1 when unused)
         position_at_build: wp.array(dtype=vec3),  # (N,) m
         status: wp.array(dtype=wp.int32),
-        first: int,
+        span: Span,
     ):
+        i = wp.tid()
+        first = int(0)
+        if wp.static(threaded):
+            if i == 0:
+                status[dg.REBUILD] = 0
+                if span.thread == 0:
+                    status[dg.REBUILDS] = status[dg.REBUILDS] + 1
+            first = -1
+            i = span.ranges[2 * span.thread] + i
+            if i >= span.ranges[2 * span.thread + 1]:
+                return
         # In place: thread i reads and writes only i's own slots. The old pairs still within reach are
         # kept first (compacted, springs and all); the cell walk then appends the new ones. The
         # result is exactly the set of j > i within reach: a kept pair passes the same test in both.
@@ -234,58 +246,6 @@ def make_build_body(scalar, history: bool = True, rolling_history: bool = False)
         if i == first:
             status[dg.REBUILD] = 0
             status[dg.REBUILDS] = status[dg.REBUILDS] + 1
-
-    return build_body
-
-
-@functools.cache
-def make_build_kernel(scalar, history: bool = True, rolling_history: bool = False, threaded: bool = False):
-    """The list build over every slot (``make_build_body``); ``threaded``: over the span's range of slots,
-    on one of several CPU threads (threads.py), each clearing its own status word's rebuild flag (every
-    thread has read them all before) and thread 0 counting the build."""
-    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
-    Span = make_span(vec3)
-    build_body = make_build_body(scalar, history, rolling_history)
-
-    @wp.kernel(module="unique")
-    def build_neighbors(
-        cell_position: wp.array(dtype=vec3),  # (N,) m, in the grid's sorted order
-        cell_particle: wp.array(dtype=wp.int32),  # (N,)
-        cell_first: wp.array(dtype=wp.int32),  # (C+1,)
-        cell_width_inv: scalar,  # 1/m
-        dim_x: int,
-        dim_y: int,
-        dim_z: int,
-        positions: wp.array(dtype=vec3),  # (N,) m
-        velocities: wp.array(dtype=vec3),  # (N,) m/s
-        particle_radius: wp.array(dtype=scalar),  # (N,) m
-        radius_max: scalar,  # m
-        skin: scalar,  # m
-        inv_dt: scalar,  # 1/s
-        max_overlap: scalar,  # a pair may close by this fraction of the smaller radius per step
-        capacity: int,  # K, slots per particle
-        neighbor_count: wp.array(dtype=wp.int32),  # (N,) updated in place
-        neighbor_partner: wp.array(dtype=wp.int32),  # (N*K,)
-        contact_history: wp.array(dtype=vec3),  # (N*K,) m, tangential springs
-        contact_rolling: wp.array(dtype=vec3),  # (N*K,) N m, rolling springs (length 1 when unused)
-        position_at_build: wp.array(dtype=vec3),  # (N,) m
-        status: wp.array(dtype=wp.int32),
-        span: Span,
-    ):
-        i = wp.tid()
-        first = int(0)
-        if wp.static(threaded):
-            if i == 0:
-                status[dg.REBUILD] = 0
-                if span.thread == 0:
-                    status[dg.REBUILDS] = status[dg.REBUILDS] + 1
-            first = -1
-            i = span.ranges[2 * span.thread] + i
-            if i >= span.ranges[2 * span.thread + 1]:
-                return
-        build_body(i, cell_position, cell_particle, cell_first, cell_width_inv, dim_x, dim_y, dim_z, positions,
-            velocities, particle_radius, radius_max, skin, inv_dt, max_overlap, capacity, neighbor_count,
-            neighbor_partner, contact_history, contact_rolling, position_at_build, status, first)
 
     return build_neighbors
 

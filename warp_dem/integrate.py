@@ -20,22 +20,22 @@ from .threads import make_span
 
 
 @functools.cache
-def make_integrate_body(scalar, rotation: bool = True, predict: bool = False, leaving: bool = False,
-                        moving_meshes: bool = False, threaded: bool = False):
-    """``integrate_body(i, io, span)``: slot i's kick and drift. ``leaving``: the scene has a domain or
-    outlets; a drift that takes a centre out of the domain box or into an outlet box raises
-    status[LEAVING] (the host removes the sphere at the next check). ``moving_meshes``: a mesh wall moves,
-    so the list is also rebuilt once a sphere has moved more than skin/2 relative to a mesh, in the mesh's
-    own frame (where its candidate triangles were found). ``threaded``: the kick first folds in the
-    reactions that the pair passes of other threads left for slot i (threads.py). Slot 0 does the once-a-step
-    work (the step count, the walls' sums); a thread whose range lacks it has its kernel do it."""
-    quat = wp.quatd if scalar == wp.float64 else wp.quat
+def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, leaving: bool = False,
+                          moving_meshes: bool = False, threaded: bool = False):
+    """The kick-drift over every slot. ``leaving``: the scene has a domain or outlets; a drift that takes
+    a centre out of the domain box or into an outlet box raises status[LEAVING] (the host removes the
+    sphere at the next check). ``moving_meshes``: a mesh wall moves, so the list is also rebuilt once a
+    sphere has moved more than skin/2 relative to a mesh, in the mesh's own frame (where its candidate
+    triangles were found). ``threaded``: over the span's kick range of slots, on one of several CPU
+    threads (threads.py); the kick first folds in the reactions that the pair passes of other threads
+    left for the slot. Slot 0 does the once-a-step work (the step count, the walls' sums); a thread
+    whose range lacks it does it at its first task."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
+    quat = wp.quatd if scalar == wp.float64 else wp.quat
     Span = make_span(vec3)
 
-    @wp.func(inline=True)
-    def integrate_body(
-        i: int,
+    @wp.kernel(module="unique")
+    def integrate(
         particle_inv_mass: wp.array(dtype=scalar),  # (N,) 1/kg
         particle_inv_inertia: wp.array(dtype=scalar),  # (N,) 1/(kg m^2)
         gravity: wp.array(dtype=vec3),  # (1,) m/s^2 (an array: set_gravity changes it between steps)
@@ -67,6 +67,20 @@ def make_integrate_body(scalar, rotation: bool = True, predict: bool = False, le
         status: wp.array(dtype=wp.int32),
         span: Span,
     ):
+        i = wp.tid()
+        if wp.static(threaded):
+            first = span.kick_ranges[2 * span.thread]
+            end = span.kick_ranges[2 * span.thread + 1]
+            if i == 0 and (first > 0 or end == first) and drift_dt > scalar(0.0):  # slot 0's once-a-step work
+                for k in range(num_walls):
+                    wall_force[num_walls + k] = wall_force[num_walls + k] + wall_force[k]
+                    wall_torque[num_walls + k] = wall_torque[num_walls + k] + wall_torque[k]
+                    wall_force[k] = wp.vec3d(0.0, 0.0, 0.0)
+                    wall_torque[k] = wp.vec3d(0.0, 0.0, 0.0)
+                status[dg.STEP] = status[dg.STEP] + 1
+            i = first + i
+            if i >= end:
+                return
         zero = scalar(0.0)
         if i == 0 and drift_dt > zero:  # (the thread that owns slot 0)
             for k in range(num_walls):
@@ -145,71 +159,5 @@ def make_integrate_body(scalar, rotation: bool = True, predict: bool = False, le
                 wp.atomic_min(status, dg.ERROR_STEP, status[dg.STEP])
             if i == 0:
                 status[dg.STEP] = status[dg.STEP] + 1
-
-    return integrate_body
-
-
-@functools.cache
-def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, leaving: bool = False,
-                          moving_meshes: bool = False, threaded: bool = False):
-    """The kick-drift over every slot (``make_integrate_body``); ``threaded``: over the span's range of
-    slots, on one of several CPU threads (threads.py)."""
-    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
-    quat = wp.quatd if scalar == wp.float64 else wp.quat
-    Span = make_span(wp.vec3d if scalar == wp.float64 else wp.vec3)
-    integrate_body = make_integrate_body(scalar, rotation, predict, leaving, moving_meshes, threaded)
-
-    @wp.kernel(module="unique")
-    def integrate(
-        particle_inv_mass: wp.array(dtype=scalar),  # (N,) 1/kg
-        particle_inv_inertia: wp.array(dtype=scalar),  # (N,) 1/(kg m^2)
-        gravity: wp.array(dtype=vec3),  # (1,) m/s^2 (an array: set_gravity changes it between steps)
-        wall_speed: wp.array(dtype=scalar),  # (1,) m/s, the fastest a mesh point moves (moving_meshes)
-        wall_rotation: wp.array(dtype=quat),  # (W,) the walls' poses (of the previous step here)
-        wall_translation: wp.array(dtype=vec3),  # (W,) m
-        num_planes: int,
-        position_in_mesh: wp.array(dtype=vec3),  # (N*M,) m, centres in each mesh's frame at the last build
-        kick_dt: scalar,  # s
-        drift_dt: scalar,  # s; 0 for a closing half kick
-        half_skin_sq: scalar,  # (skin/2)^2 [m^2]: moving further than this triggers a rebuild
-        predict_dt: scalar,  # dt/2: the predicted velocity is v + predict_dt a ("verlet_predicted")
-        position_at_build: wp.array(dtype=vec3),  # (N,) m
-        forces: wp.array(dtype=vec3),  # (N,) N; zeroed after a drift, ready for the next force pass
-        torques: wp.array(dtype=vec3),  # (N,) N m
-        positions: wp.array(dtype=vec3),  # (N,) m
-        velocities: wp.array(dtype=vec3),  # (N,) m/s
-        angular_velocities: wp.array(dtype=vec3),  # (N,) rad/s
-        orientations: wp.array(dtype=quat),  # (N,) unit quaternions
-        velocities_predicted: wp.array(dtype=vec3),  # (N,) m/s, written only when predicting
-        angular_velocities_predicted: wp.array(dtype=vec3),  # (N,) rad/s
-        domain_lower: vec3,  # m, the box a centre must stay in (leaving only)
-        domain_upper: vec3,  # m
-        outlet_lower: wp.array(dtype=vec3),  # (O,) m, boxes that remove a centre entering them
-        outlet_upper: wp.array(dtype=vec3),  # (O,) m
-        wall_force: wp.array(dtype=wp.vec3d),  # (2W,) N: the last force pass's loads [0, W) move into the sums
-        wall_torque: wp.array(dtype=wp.vec3d),  # (2W,) N m    [W, 2W), and start again from 0
-        num_walls: int,
-        status: wp.array(dtype=wp.int32),
-        span: Span,
-    ):
-        i = wp.tid()
-        if wp.static(threaded):
-            lo = span.kick_ranges[2 * span.thread]
-            hi = span.kick_ranges[2 * span.thread + 1]
-            if i == 0 and (lo > 0 or hi == lo) and drift_dt > scalar(0.0):  # slot 0's once-a-step work
-                for k in range(num_walls):
-                    wall_force[num_walls + k] = wall_force[num_walls + k] + wall_force[k]
-                    wall_torque[num_walls + k] = wall_torque[num_walls + k] + wall_torque[k]
-                    wall_force[k] = wp.vec3d(0.0, 0.0, 0.0)
-                    wall_torque[k] = wp.vec3d(0.0, 0.0, 0.0)
-                status[dg.STEP] = status[dg.STEP] + 1
-            i = lo + i
-            if i >= hi:
-                return
-        integrate_body(i, particle_inv_mass, particle_inv_inertia, gravity, wall_speed, wall_rotation,
-            wall_translation, num_planes, position_in_mesh, kick_dt, drift_dt, half_skin_sq, predict_dt,
-            position_at_build, forces, torques, positions, velocities, angular_velocities, orientations,
-            velocities_predicted, angular_velocities_predicted, domain_lower, domain_upper, outlet_lower,
-            outlet_upper, wall_force, wall_torque, num_walls, status, span)
 
     return integrate

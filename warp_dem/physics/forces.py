@@ -60,10 +60,13 @@ def make_reaction(vec3, threaded: bool = False):
 
 
 @functools.cache
-def make_pair_body(features: Features, predicted: bool = False, threaded: bool = False):
-    """``pair_body(i, io, span)``: the pair law over slot i's half list, i's sums and its partners'
-    reactions. ``predicted``: the dashpots see the predicted full-step velocities ("verlet_predicted");
-    ``threaded``: reactions on slots beyond the thread's range go to its buffer (``make_reaction``)."""
+def make_force_kernel(features: Features, predicted: bool = False, threaded: bool = False):
+    """The pair law over each slot's half list, the slot's sums and its partners' reactions.
+    ``predicted``: the dashpots see the predicted full-step velocities ("verlet_predicted"); ``threaded``:
+    over the span's range of slots, on one of several CPU threads (threads.py), reactions on slots beyond
+    the range going to the thread's buffer (``make_reaction``)."""
+    scalar, vec3, pvec = features.scalar, features.vec3, features.pair_constants
+    Span = make_span(features.vec3)
     pvec = features.pair_constants
     scalar, vec3 = features.scalar, features.vec3
     Span = make_span(vec3)
@@ -76,9 +79,8 @@ def make_pair_body(features: Features, predicted: bool = False, threaded: bool =
     rolling_law = make_rolling_law(scalar, features.rolling or "cdt")
     particle_motion = make_particle_motion(vec3, predicted)
 
-    @wp.func(inline=True)
-    def pair_body(
-        i: int,
+    @wp.kernel(module="unique")
+    def contact_forces(
         particle_radius: wp.array(dtype=scalar),  # (N,) m
         particle_mass: wp.array(dtype=scalar),  # (N,) kg
         particle_material: wp.array(dtype=wp.int32),  # (N,)
@@ -102,6 +104,11 @@ def make_pair_body(features: Features, predicted: bool = False, threaded: bool =
         status: wp.array(dtype=wp.int32),
         span: Span,
     ):
+        i = wp.tid()
+        if wp.static(threaded):
+            i = span.ranges[2 * span.thread] + i
+            if i >= span.ranges[2 * span.thread + 1]:
+                return
         if i >= status[dg.ACTIVE]:  # an inactive slot (capacity not in use): no particle, no pairs
             return
         zero = scalar(0.0)
@@ -192,51 +199,5 @@ def make_pair_body(features: Features, predicted: bool = False, threaded: bool =
         wp.atomic_add(forces, i, f_i)
         if wp.static(friction or rolling):
             wp.atomic_add(torques, i, t_i)
-
-    return pair_body
-
-
-@functools.cache
-def make_force_kernel(features: Features, predicted: bool = False, threaded: bool = False):
-    """The pair pass over every slot (``make_pair_body``); ``threaded``: over the span's range of slots,
-    on one of several CPU threads (threads.py)."""
-    scalar, vec3, pvec = features.scalar, features.vec3, features.pair_constants
-    Span = make_span(features.vec3)
-    pair_body = make_pair_body(features, predicted, threaded)
-
-    @wp.kernel(module="unique")
-    def contact_forces(
-        particle_radius: wp.array(dtype=scalar),  # (N,) m
-        particle_mass: wp.array(dtype=scalar),  # (N,) kg
-        particle_material: wp.array(dtype=wp.int32),  # (N,)
-        pair_constants: wp.array(dtype=pvec),  # (M*M,) PairConstants of each pair of materials
-        num_materials: int,
-        v_ref: scalar,  # m/s, reference speed of the viscous damping form
-        dt: scalar,  # s
-        max_overlap: scalar,  # allowed overlap / smaller radius before the run is stopped
-        positions: wp.array(dtype=vec3),  # (N,) m
-        velocities: wp.array(dtype=vec3),  # (N,) m/s
-        angular_velocities: wp.array(dtype=vec3),  # (N,) rad/s
-        velocities_predicted: wp.array(dtype=vec3),  # (N,) m/s, seen by the dashpots ("verlet_predicted")
-        angular_velocities_predicted: wp.array(dtype=vec3),  # (N,) rad/s
-        neighbor_count: wp.array(dtype=wp.int32),  # (N,)
-        neighbor_partner: wp.array(dtype=wp.int32),  # (N*K,)
-        capacity: int,  # K
-        contact_history: wp.array(dtype=vec3),  # (N*K,) m, updated in place
-        contact_rolling: wp.array(dtype=vec3),  # (N*K,) N m, rolling springs (length 1 when unused)
-        forces: wp.array(dtype=vec3),  # (N,) N, accumulated
-        torques: wp.array(dtype=vec3),  # (N,) N m, accumulated
-        status: wp.array(dtype=wp.int32),
-        span: Span,
-    ):
-        i = wp.tid()
-        if wp.static(threaded):
-            i = span.ranges[2 * span.thread] + i
-            if i >= span.ranges[2 * span.thread + 1]:
-                return
-        pair_body(i, particle_radius, particle_mass, particle_material, pair_constants, num_materials, v_ref,
-            dt, max_overlap, positions, velocities, angular_velocities, velocities_predicted,
-            angular_velocities_predicted, neighbor_count, neighbor_partner, capacity, contact_history,
-            contact_rolling, forces, torques, status, span)
 
     return contact_forces

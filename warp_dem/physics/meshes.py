@@ -76,76 +76,15 @@ def make_closest_point(scalar):
 
 
 @functools.cache
-def make_candidates_body(scalar, moving: bool = False):
-    """``candidates_body(i, io)``: sphere i's candidate triangles (within reach + skin) of every mesh
-    wall, from the meshes' BVHs. ``moving``: a mesh moves, so each sphere's centre in each mesh's frame is
-    kept for the rebuild trigger."""
-    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
-    quat = wp.quatd if scalar == wp.float64 else wp.quat
-    closest = make_closest_point(scalar)
-
-    @wp.func(inline=True)
-    def candidates_body(
-        i: int,
-        # Model:
-        particle_radius: wp.array(dtype=scalar),  # (N,) m
-        mesh_id: wp.array(dtype=wp.uint64),  # (M,) BVH of each mesh wall (float32, its own frame)
-        mesh_first_triangle: wp.array(dtype=wp.int32),  # (M+1,) global index of each mesh's first triangle
-        mesh_vertices: wp.array(dtype=vec3),  # (V,) m, every mesh's vertices in its own frame
-        mesh_triangles: wp.array(dtype=wp.vec3i),  # (T,) global vertex indices
-        skin: scalar,  # m
-        # State in:
-        positions: wp.array(dtype=vec3),  # (N,) m
-        wall_rotation: wp.array(dtype=quat),  # (W,) pose of each wall now: body -> world rotation
-        wall_translation: wp.array(dtype=vec3),  # (W,) m
-        num_planes: int,  # walls [0, P) are planes, [P, P + M) meshes
-        capacity: int,  # K_T candidate slots per sphere
-        # Out:
-        candidate_count: wp.array(dtype=wp.int32),  # (N,)
-        candidate_triangle: wp.array(dtype=wp.int32),  # (N*K_T,) global triangle index
-        position_in_mesh: wp.array(dtype=vec3),  # (N*M,) m, the centre in each mesh's frame at this build
-        status: wp.array(dtype=wp.int32),
-    ):
-        if i >= status[dg.ACTIVE]:
-            return
-        r = particle_radius[i] + skin
-        n = int(0)
-        for m in range(mesh_id.shape[0]):
-            w = num_planes + m
-            q = wall_rotation[w]
-            p = wp.quat_rotate_inv(q, positions[i] - wall_translation[w])  # into the mesh's frame
-            if wp.static(moving):
-                position_in_mesh[i * mesh_id.shape[0] + m] = p
-            pad = r * scalar(1.0001) + scalar(1e-7)  # the BVH is float32: a margin for its rounding
-            lo = wp.vec3(float(p[0] - pad), float(p[1] - pad), float(p[2] - pad))
-            hi = wp.vec3(float(p[0] + pad), float(p[1] + pad), float(p[2] + pad))
-            query = wp.mesh_query_aabb(mesh_id[m], lo, hi)
-            face = int(0)
-            first = mesh_first_triangle[m]
-            while wp.mesh_query_next(query, face):
-                t = first + face
-                tri = mesh_triangles[t]
-                c = closest(p, mesh_vertices[tri[0]], mesh_vertices[tri[1]], mesh_vertices[tri[2]])
-                if wp.length_sq(c - p) < r * r:
-                    if n < capacity:
-                        candidate_triangle[i * capacity + n] = t
-                    n += 1
-        candidate_count[i] = n
-        if n > capacity:
-            wp.atomic_max(status, dg.WALL_OVERFLOW_COUNT, n)
-            wp.atomic_max(status, dg.WALL_OVERFLOW_PARTICLE, i + 1)
-
-    return candidates_body
-
-
-@functools.cache
 def make_candidates_kernel(scalar, moving: bool = False, threaded: bool = False):
-    """The mesh broad phase over every sphere (``make_candidates_body``); ``threaded``: over the span's
-    range of slots, on one of several CPU threads (threads.py)."""
+    """The mesh broad phase over every sphere (candidate triangles within reach + skin of every mesh
+    wall, from the meshes' BVHs; ``moving``: a mesh moves, so each sphere's centre in each mesh's frame is
+    kept for the rebuild trigger); ``threaded``: over the span's range of slots, on one of several CPU
+    threads (threads.py)."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     Span = make_span(vec3)
     quat = wp.quatd if scalar == wp.float64 else wp.quat
-    candidates_body = make_candidates_body(scalar, moving)
+    closest = make_closest_point(scalar)
 
     @wp.kernel(module="unique")
     def mesh_candidates(
@@ -174,8 +113,33 @@ def make_candidates_kernel(scalar, moving: bool = False, threaded: bool = False)
             i = span.ranges[2 * span.thread] + i
             if i >= span.ranges[2 * span.thread + 1]:
                 return
-        candidates_body(i, particle_radius, mesh_id, mesh_first_triangle, mesh_vertices, mesh_triangles, skin,
-            positions, wall_rotation, wall_translation, num_planes, capacity, candidate_count, candidate_triangle,
-            position_in_mesh, status)
+        if i >= status[dg.ACTIVE]:
+            return
+        r = particle_radius[i] + skin
+        n = int(0)
+        for m in range(mesh_id.shape[0]):
+            w = num_planes + m
+            q = wall_rotation[w]
+            p = wp.quat_rotate_inv(q, positions[i] - wall_translation[w])  # into the mesh's frame
+            if wp.static(moving):
+                position_in_mesh[i * mesh_id.shape[0] + m] = p
+            pad = r * scalar(1.0001) + scalar(1e-7)  # the BVH is float32: a margin for its rounding
+            lo = wp.vec3(float(p[0] - pad), float(p[1] - pad), float(p[2] - pad))
+            hi = wp.vec3(float(p[0] + pad), float(p[1] + pad), float(p[2] + pad))
+            query = wp.mesh_query_aabb(mesh_id[m], lo, hi)
+            face = int(0)
+            first = mesh_first_triangle[m]
+            while wp.mesh_query_next(query, face):
+                t = first + face
+                tri = mesh_triangles[t]
+                c = closest(p, mesh_vertices[tri[0]], mesh_vertices[tri[1]], mesh_vertices[tri[2]])
+                if wp.length_sq(c - p) < r * r:
+                    if n < capacity:
+                        candidate_triangle[i * capacity + n] = t
+                    n += 1
+        candidate_count[i] = n
+        if n > capacity:
+            wp.atomic_max(status, dg.WALL_OVERFLOW_COUNT, n)
+            wp.atomic_max(status, dg.WALL_OVERFLOW_PARTICLE, i + 1)
 
     return mesh_candidates

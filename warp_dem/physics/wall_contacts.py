@@ -232,9 +232,12 @@ def make_wall_consumer(features, predicted: bool = False):
 
 
 @functools.cache
-def make_wall_body(features, predicted: bool = False):
-    """``wall_body(i, io)``: sphere i's wall stage, the producers the scene's walls need, then the
-    consumer. It writes only slot i's rows (and the walls' loads, summed where the scene asks for them)."""
+def make_wall_pass_kernel(features, predicted: bool = False, threaded: bool = False):
+    """The wall stage over every sphere (the producers the scene's walls need, then the consumer;
+    slot i writes only its own rows and the walls' loads); ``threaded``: over the span's range of
+    slots, on one of several CPU threads (threads.py)."""
+    scalar, vec3, quat, pvec = features.scalar, features.vec3, features.quat, features.pair_constants
+    Span = make_span(vec3)
     quat, pvec = features.quat, features.pair_constants
     scalar, vec3 = features.scalar, features.vec3
     planes, meshes = features.walls, features.meshes
@@ -243,109 +246,6 @@ def make_wall_body(features, predicted: bool = False):
     wall_forces = make_wall_consumer(features, predicted)
     particle_motion = make_particle_motion(vec3, predicted)
     K = dg.WALL_CONTACTS  # record slots per sphere, compiled in (the consumer's slot loops unroll over it)
-
-    @wp.func(inline=True)
-    def wall_body(
-        i: int,
-        # Model:
-        particle_radius: wp.array(dtype=scalar),  # (N,) m
-        particle_mass: wp.array(dtype=scalar),  # (N,) kg
-        particle_material: wp.array(dtype=wp.int32),  # (N,)
-        wall_constants: wp.array(dtype=pvec),  # (M*W,) PairConstants of each sphere material and wall
-        num_planes: int,  # P: walls [0, P) are planes, [P, W) meshes
-        num_walls: int,  # W
-        mesh_vertices: wp.array(dtype=vec3),  # (V,) m, every mesh's vertices in its own frame
-        mesh_triangles: wp.array(dtype=wp.vec3i),  # (T,) global vertex indices
-        triangle_group: wp.array(dtype=wp.int32),  # (T,) global smooth-surface id
-        triangle_wall: wp.array(dtype=wp.int32),  # (T,) wall index
-        v_ref: scalar,  # m/s, reference speed of the viscous damping form
-        dt: scalar,  # s
-        max_overlap: scalar,  # allowed overlap / radius before the run is stopped
-        triangle_capacity: int,  # K_T
-        # Walls now (wall_motion.WallState):
-        plane_point: wp.array(dtype=vec3),  # (P,) m, world
-        plane_normal: wp.array(dtype=vec3),  # (P,) unit, into the domain
-        wall_rotation: wp.array(dtype=quat),  # (W,) body -> world
-        wall_translation: wp.array(dtype=vec3),  # (W,) m
-        wall_enabled: wp.array(dtype=wp.int32),  # (W,) 1 on, 0 off
-        wall_velocity: wp.array(dtype=vec3),  # (W,) m/s of the wall's origin
-        wall_angular_velocity: wp.array(dtype=vec3),  # (W,) rad/s
-        wall_origin: wp.array(dtype=vec3),  # (W,) m, the rotation's origin now
-        wall_surface_velocity: wp.array(dtype=vec3),  # (W,) m/s, a belt's tangential surface speed
-        # State in:
-        positions: wp.array(dtype=vec3),  # (N,) m
-        velocities: wp.array(dtype=vec3),  # (N,) m/s
-        angular_velocities: wp.array(dtype=vec3),  # (N,) rad/s
-        velocities_predicted: wp.array(dtype=vec3),  # (N,) m/s, seen by the dashpots ("verlet_predicted")
-        angular_velocities_predicted: wp.array(dtype=vec3),  # (N,) rad/s
-        candidate_count: wp.array(dtype=wp.int32),  # (N,) candidate triangles of the last build
-        candidate_triangle: wp.array(dtype=wp.int32),  # (N*K_T,) global triangle index
-        # Records (K_W slots per sphere), written here by the producers, read by the consumer:
-        record_count: wp.array(dtype=wp.int32),  # (N,) touching wall surfaces (may exceed K_W: overflow)
-        record_wall: wp.array(dtype=wp.int32),  # (N*K_W,) wall index
-        record_key: wp.array(dtype=wp.int32),  # (N*K_W,) smooth surface: a plane's index, or P + group
-        record_normal: wp.array(dtype=vec3),  # (N*K_W,) unit, from the wall into the sphere
-        record_overlap: wp.array(dtype=scalar),  # (N*K_W,) m, > 0
-        # History in/out (K_W slots per sphere, keyed by 1 + surface key; 0: empty):
-        wall_slots: wp.array(dtype=wp.int32),  # (N,) bit s: slot s holds a key
-        wall_key: wp.array(dtype=wp.int32),  # (N*K_W,)
-        wall_history: wp.array(dtype=vec3),  # (N*K_W,) m, tangential springs
-        wall_rolling: wp.array(dtype=vec3),  # (N*K_W,) N m, rolling springs
-        # Out:
-        forces: wp.array(dtype=vec3),  # (N,) N, accumulated
-        torques: wp.array(dtype=vec3),  # (N,) N m, accumulated
-        wall_force: wp.array(dtype=wp.vec3d),  # (2W,) N on each wall: this pass [0, W), the block's sum [W, 2W)
-        wall_torque: wp.array(dtype=wp.vec3d),  # (2W,) N m about the wall's origin
-        wall_work: wp.array(dtype=wp.float64),  # (1,) J done on the spheres by moving walls
-        status: wp.array(dtype=wp.int32),
-    ):
-        if i >= status[dg.ACTIVE]:
-            return
-        x = positions[i]
-        ri = particle_radius[i]
-        base = i * K
-        n = int(0)
-        if wp.static(planes):
-            n = plane_records(x, ri, n, base, K, num_planes, plane_point, plane_normal, record_wall,
-                              record_key, record_normal, record_overlap)
-        if wp.static(meshes):
-            n = mesh_records(i, x, ri, n, base, K, num_planes, mesh_vertices, mesh_triangles,
-                             triangle_group, triangle_wall, triangle_capacity, wall_rotation,
-                             wall_translation, wall_enabled, candidate_count, candidate_triangle,
-                             record_wall, record_key, record_normal, record_overlap)
-        record_count[i] = n
-        if n > K:
-            wp.atomic_max(status, dg.WALL_CONTACT_COUNT, n)
-            wp.atomic_max(status, dg.WALL_OVERFLOW_PARTICLE, i + 1)
-        zero = scalar(0.0)
-        v = vec3(zero, zero, zero)
-        w = v
-        v_d = v
-        w_d = v
-        if n > 0:  # (most spheres of a pile touch no wall: their velocities are not read)
-            v, w, v_d, w_d = particle_motion(i, velocities, angular_velocities, velocities_predicted,
-                                             angular_velocities_predicted)
-        f_i, t_i = wall_forces(i, wp.min(n, K), base, x, ri, particle_mass[i], v, w, v_d, w_d,
-                               particle_material[i] * num_walls, wall_constants, num_walls, v_ref,
-                               dt, max_overlap, wall_velocity, wall_angular_velocity, wall_origin,
-                               wall_surface_velocity, record_wall, record_key, record_normal,
-                               record_overlap, wall_slots, wall_key, wall_history, wall_rolling,
-                               wall_force, wall_torque, wall_work, status)
-        if n > 0:
-            wp.atomic_add(forces, i, f_i)
-            if wp.static(turns):
-                wp.atomic_add(torques, i, t_i)
-
-    return wall_body
-
-
-@functools.cache
-def make_wall_pass_kernel(features, predicted: bool = False, threaded: bool = False):
-    """The wall stage over every sphere (``make_wall_body``); ``threaded``: over the span's range of
-    slots, on one of several CPU threads (threads.py)."""
-    scalar, vec3, quat, pvec = features.scalar, features.vec3, features.quat, features.pair_constants
-    Span = make_span(vec3)
-    wall_body = make_wall_body(features, predicted)
 
     @wp.kernel(module="unique")
     def wall_pass(
@@ -407,12 +307,41 @@ def make_wall_pass_kernel(features, predicted: bool = False, threaded: bool = Fa
             i = span.ranges[2 * span.thread] + i
             if i >= span.ranges[2 * span.thread + 1]:
                 return
-        wall_body(i, particle_radius, particle_mass, particle_material, wall_constants, num_planes, num_walls,
-            mesh_vertices, mesh_triangles, triangle_group, triangle_wall, v_ref, dt, max_overlap, triangle_capacity,
-            plane_point, plane_normal, wall_rotation, wall_translation, wall_enabled, wall_velocity,
-            wall_angular_velocity, wall_origin, wall_surface_velocity, positions, velocities, angular_velocities,
-            velocities_predicted, angular_velocities_predicted, candidate_count, candidate_triangle, record_count,
-            record_wall, record_key, record_normal, record_overlap, wall_slots, wall_key, wall_history, wall_rolling,
-            forces, torques, wall_force, wall_torque, wall_work, status)
+        if i >= status[dg.ACTIVE]:
+            return
+        x = positions[i]
+        ri = particle_radius[i]
+        base = i * K
+        n = int(0)
+        if wp.static(planes):
+            n = plane_records(x, ri, n, base, K, num_planes, plane_point, plane_normal, record_wall,
+                              record_key, record_normal, record_overlap)
+        if wp.static(meshes):
+            n = mesh_records(i, x, ri, n, base, K, num_planes, mesh_vertices, mesh_triangles,
+                             triangle_group, triangle_wall, triangle_capacity, wall_rotation,
+                             wall_translation, wall_enabled, candidate_count, candidate_triangle,
+                             record_wall, record_key, record_normal, record_overlap)
+        record_count[i] = n
+        if n > K:
+            wp.atomic_max(status, dg.WALL_CONTACT_COUNT, n)
+            wp.atomic_max(status, dg.WALL_OVERFLOW_PARTICLE, i + 1)
+        zero = scalar(0.0)
+        v = vec3(zero, zero, zero)
+        w = v
+        v_d = v
+        w_d = v
+        if n > 0:  # (most spheres of a pile touch no wall: their velocities are not read)
+            v, w, v_d, w_d = particle_motion(i, velocities, angular_velocities, velocities_predicted,
+                                             angular_velocities_predicted)
+        f_i, t_i = wall_forces(i, wp.min(n, K), base, x, ri, particle_mass[i], v, w, v_d, w_d,
+                               particle_material[i] * num_walls, wall_constants, num_walls, v_ref,
+                               dt, max_overlap, wall_velocity, wall_angular_velocity, wall_origin,
+                               wall_surface_velocity, record_wall, record_key, record_normal,
+                               record_overlap, wall_slots, wall_key, wall_history, wall_rolling,
+                               wall_force, wall_torque, wall_work, status)
+        if n > 0:
+            wp.atomic_add(forces, i, f_i)
+            if wp.static(turns):
+                wp.atomic_add(torques, i, t_i)
 
     return wall_pass

@@ -19,14 +19,13 @@ import warp as wp
 
 
 @functools.cache
-def make_pose_body(scalar):
-    """``pose_body(k, io)``: wall k's pose, velocities and (a plane's) world point and normal now."""
+def make_pose_kernel(scalar):
+    """The pose stage over every wall : each wall's pose, velocities and (a plane's) world point and normal now."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     quat = wp.quatd if scalar == wp.float64 else wp.quat
 
-    @wp.func(inline=True)
-    def pose_body(
-        k: int,
+    @wp.kernel(module="unique")
+    def wall_pose(
         # Motion (W,): from set_wall
         linear_velocity: wp.array(dtype=vec3),  # m/s
         angular_velocity: wp.array(dtype=vec3),  # rad/s
@@ -50,6 +49,7 @@ def make_pose_body(scalar):
         plane_point: wp.array(dtype=vec3),  # (P,) m, world
         plane_normal: wp.array(dtype=vec3),  # (P,)
     ):
+        k = wp.tid()
         t = wp.float64(step[step_slot]) * dt
         tt = times[k]
         begin = wp.max(tt[0], tt[1])
@@ -80,45 +80,6 @@ def make_pose_body(scalar):
                 pt = pt - scalar(1e30) * nrm
             plane_point[k] = pt
             plane_normal[k] = nrm
-
-    return pose_body
-
-
-@functools.cache
-def make_pose_kernel(scalar):
-    """The pose stage over every wall (``make_pose_body``)."""
-    vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
-    quat = wp.quatd if scalar == wp.float64 else wp.quat
-    pose_body = make_pose_body(scalar)
-
-    @wp.kernel(module="unique")
-    def wall_pose(
-        # Motion (W,): from set_wall
-        linear_velocity: wp.array(dtype=vec3),  # m/s
-        angular_velocity: wp.array(dtype=vec3),  # rad/s
-        origin_at_ref: wp.array(dtype=vec3),  # m, the rotation's origin at t_ref
-        rotation_at_ref: wp.array(dtype=quat),  # body -> world at t_ref
-        translation_at_ref: wp.array(dtype=vec3),  # m
-        times: wp.array(dtype=wp.vec3d),  # (t_ref, start, stop) s
-        enabled: wp.array(dtype=wp.int32),
-        plane_point_body: wp.array(dtype=vec3),  # (P,) m
-        plane_normal_body: wp.array(dtype=vec3),  # (P,)
-        num_planes: int,
-        step: wp.array(dtype=wp.int32),  # the status word; [STEP] steps taken
-        step_slot: int,
-        dt: wp.float64,  # s
-        # Out (W,):
-        rotation: wp.array(dtype=quat),
-        translation: wp.array(dtype=vec3),
-        velocity: wp.array(dtype=vec3),  # m/s of the origin now (0 outside [start, stop])
-        spin: wp.array(dtype=vec3),  # rad/s now
-        origin: wp.array(dtype=vec3),  # m, the rotation's origin now
-        plane_point: wp.array(dtype=vec3),  # (P,) m, world
-        plane_normal: wp.array(dtype=vec3),  # (P,)
-    ):
-        pose_body(wp.tid(), linear_velocity, angular_velocity, origin_at_ref, rotation_at_ref, translation_at_ref,
-            times, enabled, plane_point_body, plane_normal_body, num_planes, step, step_slot, dt, rotation,
-            translation, velocity, spin, origin, plane_point, plane_normal)
 
     return wall_pose
 
