@@ -117,13 +117,12 @@ def test_a_resumed_run_on_two_threads_repeats_the_bits_of_the_run_it_continues(t
     assert _digest(whole) == _digest(resumed)
 
 
-def test_the_ranges_follow_the_work_and_fit_a_launch():
+def test_the_ranges_follow_the_work():
     """Pair ranges split the work (a sphere 1, a pair in contact 1, a listed one not in contact 1/8), kick
-    ranges the slots; where the work sits in a few slots the split stops at the launch's size."""
+    ranges the slots; where the work sits in a few slots, so does the edge."""
     sim = wd.Simulation(_packed_bed(), precision="float64", threads=2)
     ts = sim._threaded
     a = sim.population.active
-    assert ts.dim == a  # 2 N / T slots a launch, for T = 2
     (lo0, hi0), (lo1, hi1) = ts.ranges
     assert lo0 == 0 and hi0 == lo1 and hi1 == a
     x = sim.state.positions.numpy()
@@ -135,11 +134,8 @@ def test_the_ranges_follow_the_work_and_fit_a_launch():
     kick = np.where(np.arange(a) < hi0, 1.0, 1.12)  # thread 1's slots fold in thread 0's reactions
     assert k0 == 0 and k2 == a and abs(kick[:k1].sum() - kick[k1:].sum()) <= 1.12
     skewed = np.concatenate([[0.0], np.cumsum(np.where(np.arange(a) < 10, 1e6, 1.0))])
-    (_, e), _ = ts._split(skewed)
-    assert e == 5  # half the work lies in the first 5 slots (10 hold nearly all of it)
-    ts.dim = a // 2 + 5  # a launch of about half the slots: the split moves to fit it
     (_, e), (_, end) = ts._split(skewed)
-    assert e == a - ts.dim and end == a
+    assert e == 5 and end == a  # half the work lies in the first 5 slots (10 hold nearly all of it)
 
 
 def test_particles_come_and_go_on_two_threads():

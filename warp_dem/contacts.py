@@ -77,8 +77,7 @@ def make_cell_kernel(scalar, threaded: bool = False):
         # threads) gives the same array.
         k = wp.tid()
         if wp.static(threaded):
-            k = span.ranges[2 * span.thread] + k
-            if k >= span.ranges[2 * span.thread + 1]:
+            if k < span.ranges[2 * span.thread] or k >= span.ranges[2 * span.thread + 1]:
                 return
         j = wp.hash_grid_point_id(grid, k)
         active = status[dg.ACTIVE]
@@ -157,8 +156,7 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
                 if span.thread == 0:
                     status[dg.REBUILDS] = status[dg.REBUILDS] + 1
             first = -1
-            i = span.ranges[2 * span.thread] + i
-            if i >= span.ranges[2 * span.thread + 1]:
+            if i < span.ranges[2 * span.thread] or i >= span.ranges[2 * span.thread + 1]:
                 return
         # In place: thread i reads and writes only i's own slots. The old pairs still within reach are
         # kept first (compacted, springs and all); the cell walk then appends the new ones. The

@@ -78,8 +78,7 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
                     wall_force[k] = wp.vec3d(0.0, 0.0, 0.0)
                     wall_torque[k] = wp.vec3d(0.0, 0.0, 0.0)
                 status[dg.STEP] = status[dg.STEP] + 1
-            i = first + i
-            if i >= end:
+            if i < first or i >= end:
                 return
         zero = scalar(0.0)
         if i == 0 and drift_dt > zero:  # (the thread that owns slot 0)

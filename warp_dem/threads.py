@@ -7,12 +7,14 @@ threads each replaying a graph get T cores (docs/performance.md, "Several CPU co
 meeting between stages costs 50-130 us (the lock's hand-off), too much for a 1.5 ms step, so the threads
 meet between stages at a spin barrier in native code, launched as a kernel of dim 1 inside the graphs.
 Each thread's graph holds the same kernels as one thread's (the kick-drift, the pair pass, the wall
-stage, the list build, the mesh broad phase), compiled with ``threaded``: a launch of dim ``D`` covers
-slot ``ranges[2t] + tid`` for tid < ``ranges[2t+1] - ranges[2t]``, where ``ranges`` (in the ``Span``)
-is set by the host before each block. They are the plain kernels' own code and optimisations: array
+stage, the list build, the mesh broad phase), compiled with ``threaded``: each launch is over every slot, and
+task i returns at once unless ``ranges[2t] <= i < ranges[2t+1]``, where ``ranges`` (in the ``Span``) is
+set by the host before each block. They are the plain kernels' own code and optimisations: array
 arguments with unit strides, every stage function inlined (a persistent loop kernel that called the
 same functions over struct fields ran them 10 % slower: the strides of arrays inside a struct are not
-known to the compiler).
+known to the compiler), and the slot is the task index itself (a launch over the range alone, slot
+``ranges[2t] + tid``, ran the wall stage 12 % and the pair pass 2 % slower than the plain kernels; the
+skipped tasks cost 0.4 ns each).
 
 What each stage may touch, so that no two threads write one word:
 - integrate, build, the mesh broad phase, the wall pass: slot i writes only slot i's rows; the cell
@@ -40,11 +42,6 @@ from . import diagnostics as dg
 #: particles ran 1.34x as fast on two threads as on one (docs/performance.md, "Several CPU cores");
 #: fewer than 1,000 were not measured, so a scene below that stays on one thread
 SLOTS_PER_THREAD = 500
-
-#: a thread's launches cover at most this multiple of an even split of the slots (dim D = 2 N / T): the
-#: ranges are balanced by work within that (at the start of a pour one thread may need 0.6 of the
-#: slots), and the unused part of a launch costs an empty task (0.4 ns a slot)
-SPAN_SLACK = 2.0
 
 
 @functools.cache
@@ -189,7 +186,6 @@ class ThreadedSteps:
         # (T-1, ...) the walls' loads and work of threads 1.. (thread 0 adds into the simulation's own)
         self.loads = [(wp.zeros_like(wl.force), wp.zeros_like(wl.torque), wp.zeros_like(wl.work)) for _ in range(1, T)]
         self.merge_loads = bool(self.loads) and (f.wall_loads or f.moving_walls)  # else no stage writes them
-        self.dim = min(n, -(-int(SPAN_SLACK * n) // T))  # D, every stage launch's size
 
         def launch(kernel, args, dim):
             return wp.launch(kernel, dim=dim, inputs=args, device=dev, record_cmd=True)
@@ -208,7 +204,7 @@ class ThreadedSteps:
             span.thread, span.slots, span.ranges = t, n, self.slot_ranges
             span.kick_ranges = self.kick_ranges
             span.reaction_force, span.reaction_torque = self.reaction_force, self.reaction_torque
-            d = self.dim
+            d = n  # every stage's launch: all the slots (the module docstring)
             kicks = {k: launch(kick, own(inputs[k], t, word, span), d) for k in ("open", "mid", "close")}
             forces = [launch(pair, own(inputs["pair"], t, word, span), d)]
             if wall is not None:
@@ -262,7 +258,7 @@ class ThreadedSteps:
         cost about 45 ns, a pair in contact 45 ns, one not in contact 6 ns); for the
         kick-drift, equal numbers of slots, a slot that folds in another thread's reactions counting
         1.12 (from the threads' waits at their meetings). Each edge at the slot boundary nearest its
-        share, then moved so that no range is longer than a launch (``dim``). A range may be empty."""
+        share. A range may be empty."""
         a, c, m = self.sim.population.active, self.sim.contacts, self.sim.model
         wp.launch(self.count, dim=a, device=self.sim.device, inputs=[self.sim.state.positions, m.particle_radius,
                   c.neighbor_count, c.neighbor_partner, c.capacity], outputs=[self.touching])
@@ -275,15 +271,14 @@ class ThreadedSteps:
 
     def _split(self, cost: np.ndarray) -> list[tuple[int, int]]:
         """``_ranges``' edges for the cumulative work ``cost`` (a + 1,) of the first a slots."""
-        a, T, d = len(cost) - 1, self.threads, self.dim
+        a, T = len(cost) - 1, self.threads
         edges = [0]
         for t in range(1, T):
             share = cost[-1] * t / T
             k = int(np.searchsorted(cost, share))  # cost[k - 1] < share <= cost[k]
             if k > 0 and share - cost[k - 1] < cost[min(k, a)] - share:
                 k -= 1
-            # no longer than a launch, and leave the later threads no more than theirs
-            k = min(max(k, edges[-1], a - (T - t) * d), edges[-1] + d, a)
+            k = min(max(k, edges[-1]), a)
             edges.append(k)
         edges.append(a)
         return [(edges[t], edges[t + 1]) for t in range(T)]

@@ -106,8 +106,7 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
     ):
         i = wp.tid()
         if wp.static(threaded):
-            i = span.ranges[2 * span.thread] + i
-            if i >= span.ranges[2 * span.thread + 1]:
+            if i < span.ranges[2 * span.thread] or i >= span.ranges[2 * span.thread + 1]:
                 return
         if i >= status[dg.ACTIVE]:  # an inactive slot (capacity not in use): no particle, no pairs
             return

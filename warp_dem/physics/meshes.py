@@ -110,8 +110,7 @@ def make_candidates_kernel(scalar, moving: bool = False, threaded: bool = False)
     ):
         i = wp.tid()
         if wp.static(threaded):
-            i = span.ranges[2 * span.thread] + i
-            if i >= span.ranges[2 * span.thread + 1]:
+            if i < span.ranges[2 * span.thread] or i >= span.ranges[2 * span.thread + 1]:
                 return
         if i >= status[dg.ACTIVE]:
             return

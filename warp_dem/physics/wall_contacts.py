@@ -304,8 +304,7 @@ def make_wall_pass_kernel(features, predicted: bool = False, threaded: bool = Fa
     ):
         i = wp.tid()
         if wp.static(threaded):
-            i = span.ranges[2 * span.thread] + i
-            if i >= span.ranges[2 * span.thread + 1]:
+            if i < span.ranges[2 * span.thread] or i >= span.ranges[2 * span.thread + 1]:
                 return
         if i >= status[dg.ACTIVE]:
             return
