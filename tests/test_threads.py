@@ -118,21 +118,31 @@ def test_a_resumed_run_on_two_threads_repeats_the_bits_of_the_run_it_continues(t
 
 
 def test_the_ranges_follow_the_work():
-    """Pair ranges split the work (a sphere 1, a pair in contact 1, a listed one not in contact 1/8), kick
-    ranges the slots; where the work sits in a few slots, so does the edge."""
+    """Pair ranges split the work (a sphere 1, a pair or plane in contact 1, a listed pair not in contact
+    1/8), kick ranges the kicks' cost (a slot 1, spinning 1.34 more, a reaction buffer folded in 0.51
+    more); where the work sits in a few slots, so does the edge."""
     sim = wd.Simulation(_packed_bed(), precision="float64", threads=2)
-    ts = sim._threaded
+    sim.step(20)  # the floor's and side walls' contacts; every sphere spins
     a = sim.population.active
+    sim.state.angular_velocities.numpy()[: a // 3] = 0.0  # (a view: host memory) a third at rest
+    ts = sim._threaded
+    ts.ranges, ts.kicks = ts._ranges()
     (lo0, hi0), (lo1, hi1) = ts.ranges
     assert lo0 == 0 and hi0 == lo1 and hi1 == a
-    x = sim.state.positions.numpy()
+    x = sim.state.positions.numpy()[:a].astype(np.float64)
     i, _ = sim.contacts.touching_pairs(x)
+    r = sim.model.particle_radius.numpy()[:a]
+    planes = sum((((x - p) @ n) < r).astype(int) for p, n in [((0, 0, 0), (0, 0, 1)), ((0, 0, 0), (1, 0, 0)),
+                 ((0, 0, 0), (0, 1, 0)), ((16 * 1e-3 * 0.99, 0, 0), (-1, 0, 0)), ((0, 16 * 1e-3 * 0.99, 0), (0, -1, 0))])
+    assert planes.sum() > 100
     listed = np.minimum(sim.contacts.neighbor_count.numpy()[:a], sim.contacts.capacity)
-    work = 1.0 + listed / 8.0 + np.bincount(i, minlength=a)[:a]
+    work = 1.0 + listed / 8.0 + np.bincount(i, minlength=a)[:a] + planes
     assert abs(work[:hi0].sum() - work[hi0:].sum()) <= work.max()  # each edge at its nearest slot
     (k0, k1), (_, k2) = ts.kicks
-    kick = np.where(np.arange(a) < hi0, 1.0, 1.12)  # thread 1's slots fold in thread 0's reactions
-    assert k0 == 0 and k2 == a and abs(kick[:k1].sum() - kick[k1:].sum()) <= 1.12
+    spinning = np.any(sim.state.angular_velocities.numpy()[:a] != 0, axis=1)
+    assert spinning.sum() == a - a // 3
+    kick = 1.0 + 1.34 * spinning + np.where(np.arange(a) < hi0, 0.0, 0.51)  # thread 1 folds thread 0's reactions
+    assert k0 == 0 and k2 == a and abs(kick[:k1].sum() - kick[k1:].sum()) <= kick.max()
     skewed = np.concatenate([[0.0], np.cumsum(np.where(np.arange(a) < 10, 1e6, 1.0))])
     (_, e), (_, end) = ts._split(skewed)
     assert e == 5 and end == a  # half the work lies in the first 5 slots (10 hold nearly all of it)

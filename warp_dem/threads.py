@@ -84,8 +84,9 @@ def meet_kernel(arrivals: wp.array(dtype=wp.int32), rounds: wp.array(dtype=wp.in
 
 @functools.cache
 def make_touching_kernel(scalar, vec3):
-    """touching[i]: slot i's listed pairs in contact, by the pair pass's own test (the threads' work
-    estimate: a function of the state alone, so a resumed run splits its slots as the run it continues)."""
+    """touching[i]: slot i's listed pairs in contact, by the pair pass's own test, and the planes it
+    touches (the threads' work estimate: a function of the state alone, so a resumed run splits its
+    slots as the run it continues)."""
 
     @wp.kernel(module="unique")
     def count_touching(
@@ -94,12 +95,19 @@ def make_touching_kernel(scalar, vec3):
         neighbor_count: wp.array(dtype=wp.int32),  # (N,)
         neighbor_partner: wp.array(dtype=wp.int32),  # (N*K,)
         capacity: int,  # K
+        plane_point: wp.array(dtype=vec3),  # (P,) m, world
+        plane_normal: wp.array(dtype=vec3),  # (P,) unit, into the domain
+        wall_enabled: wp.array(dtype=wp.int32),  # (W,) 1 on, 0 off
+        num_planes: int,  # P
         touching: wp.array(dtype=wp.int32),  # (N,) out
     ):
         i = wp.tid()
         x = positions[i]
         ri = particle_radius[i]
         n = int(0)
+        for p in range(num_planes):
+            if wall_enabled[p] != 0 and wp.dot(x - plane_point[p], plane_normal[p]) < ri:
+                n += 1
         for k in range(wp.min(neighbor_count[i], capacity)):
             j = neighbor_partner[i * capacity + k]
             reach = ri + particle_radius[j]
@@ -253,21 +261,25 @@ class ThreadedSteps:
 
     def _ranges(self) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
         """Contiguous ranges of the active slots, one a thread: for the pair and wall stages (and the list
-        build), about equal work each, by the pairs in contact now (a sphere: 1, a pair in contact: 1, a
+        build), about equal work each, by the contacts now (a sphere: 1, a pair or plane in contact: 1, a
         listed pair not in contact: 1/8; measured at 10,000 spheres: a sphere's kick, wall test and loop
-        cost about 45 ns, a pair in contact 45 ns, one not in contact 6 ns); for the
-        kick-drift, equal numbers of slots, a slot that folds in another thread's reactions counting
-        1.12 (from the threads' waits at their meetings). Each edge at the slot boundary nearest its
-        share. A range may be empty."""
-        a, c, m = self.sim.population.active, self.sim.contacts, self.sim.model
-        wp.launch(self.count, dim=a, device=self.sim.device, inputs=[self.sim.state.positions, m.particle_radius,
-                  c.neighbor_count, c.neighbor_partner, c.capacity], outputs=[self.touching])
+        cost about 45 ns, a pair in contact 45 ns, one not in contact 6 ns); for the kick-drift, by
+        its cost a slot (a slot 1, a spinning sphere 1.34 more, each reaction buffer it folds in 0.51
+        more: measured at 10,000, 11.3 ns, 15.1 ns and 5.8 ns). Each edge at the slot boundary nearest
+        its share. A range may be empty."""
+        a, c, m, st = self.sim.population.active, self.sim.contacts, self.sim.model, self.sim.state
+        wl = self.sim.walls
+        wp.launch(self.count, dim=a, device=self.sim.device, inputs=[st.positions, m.particle_radius,
+                  c.neighbor_count, c.neighbor_partner, c.capacity, wl.plane_point, wl.plane_normal, wl.enabled,
+                  m.num_planes], outputs=[self.touching])
         listed = np.minimum(c.neighbor_count.numpy()[:a], c.capacity).astype(np.float64)
         work = 1.0 + listed / 8.0 + self.touching.numpy()[:a]
         pairs = self._split(np.concatenate([[0.0], np.cumsum(work)]))
-        # a kick folds in one reaction buffer for each pair range that ends before its slot (+12 %)
+        # a kick folds in one reaction buffer for each pair range that ends before its slot; a spinning
+        # sphere's kick also turns its orientation (integrate.py: only where w != 0)
         folds = np.searchsorted([hi for _, hi in pairs[:-1]], np.arange(a), side="right")
-        return pairs, self._split(np.concatenate([[0.0], np.cumsum(1.0 + 0.12 * folds)]))
+        spinning = np.any(st.angular_velocities.numpy()[:a] != 0, axis=1)
+        return pairs, self._split(np.concatenate([[0.0], np.cumsum(1.0 + 1.34 * spinning + 0.51 * folds)]))
 
     def _split(self, cost: np.ndarray) -> list[tuple[int, int]]:
         """``_ranges``' edges for the cumulative work ``cost`` (a + 1,) of the first a slots."""
