@@ -120,13 +120,14 @@ def test_a_resumed_run_on_two_threads_repeats_the_bits_of_the_run_it_continues(t
 def test_the_ranges_follow_the_work():
     """Pair ranges split the work (a sphere 1, a pair or plane in contact 1, a listed pair not in contact
     1/8), kick ranges the kicks' cost (a slot 1, spinning 1.34 more, a reaction buffer folded in 0.51
-    more); where the work sits in a few slots, so does the edge."""
+    more), build ranges the build's (a slot 1, a listed pair 0.68); where the work sits in a few slots, so
+    does the edge."""
     sim = wd.Simulation(_packed_bed(), precision="float64", threads=2)
     sim.step(20)  # the floor's and side walls' contacts; every sphere spins
     a = sim.population.active
     sim.state.angular_velocities.numpy()[: a // 3] = 0.0  # (a view: host memory) a third at rest
     ts = sim._threaded
-    ts.ranges, ts.kicks = ts._ranges()
+    ts.ranges, ts.kicks, ts.builds = ts._ranges()
     (lo0, hi0), (lo1, hi1) = ts.ranges
     assert lo0 == 0 and hi0 == lo1 and hi1 == a
     x = sim.state.positions.numpy()[:a].astype(np.float64)
@@ -143,6 +144,10 @@ def test_the_ranges_follow_the_work():
     assert spinning.sum() == a - a // 3
     kick = 1.0 + 1.34 * spinning + np.where(np.arange(a) < hi0, 0.0, 0.51)  # thread 1 folds thread 0's reactions
     assert k0 == 0 and k2 == a and abs(kick[:k1].sum() - kick[k1:].sum()) <= kick.max()
+    (b0, b1), (_, b2) = ts.builds
+    build = 1.0 + 0.68 * listed
+    assert b0 == 0 and b2 == a and abs(build[:b1].sum() - build[b1:].sum()) <= build.max()
+    assert b1 != hi0 and b1 != k1  # three different splits
     skewed = np.concatenate([[0.0], np.cumsum(np.where(np.arange(a) < 10, 1e6, 1.0))])
     (_, e), (_, end) = ts._split(skewed)
     assert e == 5 and end == a  # half the work lies in the first 5 slots (10 hold nearly all of it)

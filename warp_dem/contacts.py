@@ -117,8 +117,8 @@ def _cell_index(x: Any, inv: Any, dim_x: int, dim_y: int, dim_z: int):
 @functools.cache
 def make_build_kernel(scalar, history: bool = True, rolling_history: bool = False, threaded: bool = False):
     """The list build over every slot at the current positions (on one thread slot 0 also clears the
-    rebuild flag and counts the build); ``threaded``: over the span's range of slots, on one of several
-    CPU threads (threads.py), each clearing its own status word's rebuild flag (every thread has read
+    rebuild flag and counts the build); ``threaded``: over the span's build range of slots, on one of
+    several CPU threads (threads.py), each clearing its own status word's rebuild flag (every thread has read
     them all before) and thread 0 counting the build."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     Span = make_span(vec3)
@@ -156,7 +156,7 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
                 if span.thread == 0:
                     status[dg.REBUILDS] = status[dg.REBUILDS] + 1
             first = -1
-            if i < span.ranges[2 * span.thread] or i >= span.ranges[2 * span.thread + 1]:
+            if i < span.build_ranges[2 * span.thread] or i >= span.build_ranges[2 * span.thread + 1]:
                 return
         # In place: thread i reads and writes only i's own slots. The old pairs still within reach are
         # kept first (compacted, springs and all); the cell walk then appends the new ones. The

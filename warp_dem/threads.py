@@ -56,6 +56,7 @@ def make_span(vec3):
         slots: int  # N, the stride of the per-thread reaction buffers
         ranges: wp.array(dtype=wp.int32)  # (2T,) [lo, hi) of each thread's slots, set before each block
         kick_ranges: wp.array(dtype=wp.int32)  # (2T,) the same for the kick-drift (``ThreadedSteps._ranges``)
+        build_ranges: wp.array(dtype=wp.int32)  # (2T,) the same for the list build and the mesh broad phase
         reaction_force: wp.array(dtype=vec3)  # (T*N,) N: [t*N, (t+1)*N) thread t's reactions on others' slots
         reaction_torque: wp.array(dtype=vec3)  # (T*N,) N m
 
@@ -187,6 +188,7 @@ class ThreadedSteps:
         self.reaction_torque = wp.zeros(T * n, dtype=f.vec3, device=dev)  # (T*N,) N m
         self.slot_ranges = wp.zeros(2 * T, dtype=wp.int32, device=dev)  # (2T,) [lo, hi) of each thread
         self.kick_ranges = wp.zeros(2 * T, dtype=wp.int32, device=dev)  # (2T,) the same, for the kicks
+        self.build_ranges = wp.zeros(2 * T, dtype=wp.int32, device=dev)  # (2T,) and for the list build
         self.touching = wp.zeros(n, dtype=wp.int32, device=dev)  # (N,) pairs in contact (the work estimate)
         self.count = make_touching_kernel(f.scalar, f.vec3)
         self.arrivals = wp.zeros(1, dtype=wp.int32, device=dev)  # the barrier's count of arrivals
@@ -210,7 +212,7 @@ class ThreadedSteps:
         for t, word in enumerate(self.words):
             span = make_span(f.vec3)()
             span.thread, span.slots, span.ranges = t, n, self.slot_ranges
-            span.kick_ranges = self.kick_ranges
+            span.kick_ranges, span.build_ranges = self.kick_ranges, self.build_ranges
             span.reaction_force, span.reaction_torque = self.reaction_force, self.reaction_torque
             d = n  # every stage's launch: all the slots (the module docstring)
             kicks = {k: launch(kick, own(inputs[k], t, word, span), d) for k in ("open", "mid", "close")}
@@ -230,8 +232,9 @@ class ThreadedSteps:
                 meeting.launch()
                 cells.launch()  # the points in the grid's cell order: each thread a range of them
                 meeting.launch()
-                for cmd in lists:
+                for cmd in lists:  # over the build ranges: the pair pass reads lists another thread built
                     cmd.launch()
+                meeting.launch()
 
             def substep(kick_cmd, t=t, word=word, forces=forces, meeting=meeting, decide=decide, rebuild=rebuild):
                 kick_cmd.launch()
@@ -257,16 +260,17 @@ class ThreadedSteps:
             self.graphs.append(graphs)
         self.pool = ThreadPoolExecutor(T, thread_name_prefix="warp_dem-step")
         # (lo, hi) of each thread's slots as of the last block: its pairs and walls; its kicks
-        self.ranges, self.kicks = self._ranges()
+        self.ranges, self.kicks, self.builds = self._ranges()
 
-    def _ranges(self) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+    def _ranges(self) -> tuple[list[tuple[int, int]], list[tuple[int, int]], list[tuple[int, int]]]:
         """Contiguous ranges of the active slots, one a thread: for the pair and wall stages (and the list
         build), about equal work each, by the contacts now (a sphere: 1, a pair or plane in contact: 1, a
         listed pair not in contact: 1/8; measured at 10,000 spheres: a sphere's kick, wall test and loop
         cost about 45 ns, a pair in contact 45 ns, one not in contact 6 ns); for the kick-drift, by
         its cost a slot (a slot 1, a spinning sphere 1.34 more, each reaction buffer it folds in 0.51
-        more: measured at 10,000, 11.3 ns, 15.1 ns and 5.8 ns). Each edge at the slot boundary nearest
-        its share. A range may be empty."""
+        more: measured at 10,000, 11.3 ns, 15.1 ns and 5.8 ns); for the list build, by its cost a slot
+        at the last build (a slot 1, a listed pair 0.68: measured at 10,000 in the pour, 136 ns and 92 ns
+        a build). Each edge at the slot boundary nearest its share. A range may be empty."""
         a, c, m, st = self.sim.population.active, self.sim.contacts, self.sim.model, self.sim.state
         wl = self.sim.walls
         wp.launch(self.count, dim=a, device=self.sim.device, inputs=[st.positions, m.particle_radius,
@@ -279,7 +283,8 @@ class ThreadedSteps:
         # sphere's kick also turns its orientation (integrate.py: only where w != 0)
         folds = np.searchsorted([hi for _, hi in pairs[:-1]], np.arange(a), side="right")
         spinning = np.any(st.angular_velocities.numpy()[:a] != 0, axis=1)
-        return pairs, self._split(np.concatenate([[0.0], np.cumsum(1.0 + 1.34 * spinning + 0.51 * folds)]))
+        kicks = self._split(np.concatenate([[0.0], np.cumsum(1.0 + 1.34 * spinning + 0.51 * folds)]))
+        return pairs, kicks, self._split(np.concatenate([[0.0], np.cumsum(1.0 + 0.68 * listed)]))
 
     def _split(self, cost: np.ndarray) -> list[tuple[int, int]]:
         """``_ranges``' edges for the cumulative work ``cost`` (a + 1,) of the first a slots."""
@@ -307,9 +312,10 @@ class ThreadedSteps:
 
     def advance(self, k: int) -> None:
         """k steps: each thread replays its graphs (opening step, blocks, middle steps, closing kick)."""
-        self.ranges, self.kicks = self._ranges()
-        self.slot_ranges.numpy()[:] = np.array(self.ranges, dtype=np.int32).ravel()  # (a view: host memory)
-        self.kick_ranges.numpy()[:] = np.array(self.kicks, dtype=np.int32).ravel()
+        self.ranges, self.kicks, self.builds = self._ranges()
+        for rows, ranges in ((self.slot_ranges, self.ranges), (self.kick_ranges, self.kicks),
+                             (self.build_ranges, self.builds)):
+            rows.numpy()[:] = np.array(ranges, dtype=np.int32).ravel()  # (a view: host memory)
         main = self.sim.status.numpy()
         for word in self.words:  # every thread starts from the simulation's status word
             word.numpy()[:] = main

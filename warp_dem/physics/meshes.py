@@ -79,8 +79,8 @@ def make_closest_point(scalar):
 def make_candidates_kernel(scalar, moving: bool = False, threaded: bool = False):
     """The mesh broad phase over every sphere (candidate triangles within reach + skin of every mesh
     wall, from the meshes' BVHs; ``moving``: a mesh moves, so each sphere's centre in each mesh's frame is
-    kept for the rebuild trigger); ``threaded``: over the span's range of slots, on one of several CPU
-    threads (threads.py)."""
+    kept for the rebuild trigger); ``threaded``: over the span's build range of slots, on one of
+    several CPU threads (threads.py)."""
     vec3 = wp.vec3d if scalar == wp.float64 else wp.vec3
     Span = make_span(vec3)
     quat = wp.quatd if scalar == wp.float64 else wp.quat
@@ -110,7 +110,7 @@ def make_candidates_kernel(scalar, moving: bool = False, threaded: bool = False)
     ):
         i = wp.tid()
         if wp.static(threaded):
-            if i < span.ranges[2 * span.thread] or i >= span.ranges[2 * span.thread + 1]:
+            if i < span.build_ranges[2 * span.thread] or i >= span.build_ranges[2 * span.thread + 1]:
                 return
         if i >= status[dg.ACTIVE]:
             return
