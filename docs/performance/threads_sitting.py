@@ -2,10 +2,11 @@
 and LIGGGHTS on 1 and 2 MPI ranks, the runs of each round in turn, so that ratios come from one sitting.
 
     python docs/performance/threads_sitting.py --particles 10000 --rounds 3 [--steps 15000] \
-        [--base /tmp/base] [--liggghts] [--out sitting.json]
+        [--base /tmp/base[:T] ...] [--liggghts] [--out sitting.json]
 
 Each run is its own process: ``warp-dem bench --particles N --steps S --threads T --json`` with this
-checkout on PYTHONPATH (or ``--base``'s tree, one thread, for the single-thread A/B), and
+checkout on PYTHONPATH (or a ``--base`` tree: with ``:T``, on T threads; without, with no ``--threads``,
+which a tree from before the threads lacks, so one thread), and
 ``docs/performance/liggghts_pour.py --ranks R`` (needs ``apt-get install liggghts``). Prints one line a
 run and, at the end, each configuration's runs and mean; writes every JSON to ``--out``.
 """
@@ -46,14 +47,18 @@ def main():
     p.add_argument("--particles", type=int, default=10_000)
     p.add_argument("--steps", type=int, default=15_000)
     p.add_argument("--rounds", type=int, default=3)
-    p.add_argument("--base", type=Path, default=None, help="a tree (git archive REV warp_dem) timed on one thread")
+    p.add_argument("--base", action="append", default=[], metavar="TREE[:T]",
+                   help="a tree (git archive REV warp_dem) to time as well, on T threads (default: its own default)")
     p.add_argument("--liggghts", action="store_true", help="also LIGGGHTS on 1 and 2 MPI ranks")
     p.add_argument("--out", type=Path, default=None)
     a = p.parse_args()
     runs = [("warp-dem, 1 thread", lambda: bench(ROOT, a.particles, a.steps, 1)),
             ("warp-dem, 2 threads", lambda: bench(ROOT, a.particles, a.steps, 2))]
-    if a.base is not None:  # the tree before threads has no --threads: it runs on one thread
-        runs.insert(0, (f"base {a.base.name}, 1 thread", lambda: bench(a.base, a.particles, a.steps, None)))
+    for k, spec in enumerate(a.base):  # (the tree before threads has no --threads: it runs on one thread)
+        tree, _, t = spec.partition(":")
+        threads = int(t) if t else None
+        label = f"base {Path(tree).name}, " + (f"{threads} threads" if threads else "its default")
+        runs.insert(k, (label, lambda tree=Path(tree), threads=threads: bench(tree, a.particles, a.steps, threads)))
     if a.liggghts:
         runs += [("LIGGGHTS, 1 rank", lambda: liggghts(a.particles, a.steps, 1)),
                  ("LIGGGHTS, 2 ranks", lambda: liggghts(a.particles, a.steps, 2))]
