@@ -189,7 +189,7 @@ class ThreadedSteps:
         self.slot_ranges = wp.zeros(2 * T, dtype=wp.int32, device=dev)  # (2T,) [lo, hi) of each thread
         self.kick_ranges = wp.zeros(2 * T, dtype=wp.int32, device=dev)  # (2T,) the same, for the kicks
         self.build_ranges = wp.zeros(2 * T, dtype=wp.int32, device=dev)  # (2T,) and for the list build
-        self.touching = wp.zeros(n, dtype=wp.int32, device=dev)  # (N,) pairs in contact (the work estimate)
+        self.touching = wp.zeros(n, dtype=wp.int32, device=dev)  # (N,) pairs and planes in contact (the work estimate)
         self.count = make_touching_kernel(f.scalar, f.vec3)
         self.arrivals = wp.zeros(1, dtype=wp.int32, device=dev)  # the barrier's count of arrivals
         self.rounds = wp.zeros(T, dtype=wp.int32, device=dev)  # (T,) each thread's arrivals
@@ -259,12 +259,12 @@ class ThreadedSteps:
                 graphs[name] = cap.graph
             self.graphs.append(graphs)
         self.pool = ThreadPoolExecutor(T, thread_name_prefix="warp_dem-step")
-        # (lo, hi) of each thread's slots as of the last block: its pairs and walls; its kicks
+        # (lo, hi) of each thread's slots as of the last block: its pairs and walls; its kicks; its list build
         self.ranges, self.kicks, self.builds = self._ranges()
 
     def _ranges(self) -> tuple[list[tuple[int, int]], list[tuple[int, int]], list[tuple[int, int]]]:
-        """Contiguous ranges of the active slots, one a thread: for the pair and wall stages (and the list
-        build), about equal work each, by the contacts now (a sphere: 1, a pair or plane in contact: 1, a
+        """Contiguous ranges of the active slots, one a thread: for the pair and wall stages (and the cell
+        sort), about equal work each, by the contacts now (a sphere: 1, a pair or plane in contact: 1, a
         listed pair not in contact: 1/8; measured at 10,000 spheres: a sphere's kick, wall test and loop
         cost about 45 ns, a pair in contact 45 ns, one not in contact 6 ns); for the kick-drift, by
         its cost a slot (a slot 1, a spinning sphere 1.34 more, each reaction buffer it folds in 0.51
