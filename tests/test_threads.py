@@ -148,7 +148,7 @@ def test_the_ranges_follow_the_work():
     build = 1.0 + 0.68 * listed
     assert b0 == 0 and b2 == a and abs(build[:b1].sum() - build[b1:].sum()) <= build.max()
     assert b1 != hi0 and b1 != k1  # three different splits
-    skewed = np.concatenate([[0.0], np.cumsum(np.where(np.arange(a) < 10, 1e6, 1.0))])
+    skewed = np.where(np.arange(a) < 10, 1e6, 1.0)
     (_, e), (_, end) = ts._split(skewed)
     assert e == 5 and end == a  # half the work lies in the first 5 slots (10 hold nearly all of it)
 

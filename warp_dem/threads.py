@@ -265,8 +265,8 @@ class ThreadedSteps:
     def _ranges(self) -> tuple[list[tuple[int, int]], list[tuple[int, int]], list[tuple[int, int]]]:
         """Contiguous ranges of the active slots, one a thread: for the pair and wall stages (and the cell
         sort), about equal work each, by the contacts now (a sphere: 1, a pair or plane in contact: 1, a
-        listed pair not in contact: 1/8; measured at 10,000 spheres: a sphere's kick, wall test and loop
-        cost about 45 ns, a pair in contact 45 ns, one not in contact 6 ns); for the kick-drift, by
+        listed pair not in contact: 1/8; measured at 10,000 spheres, before the kick had ranges of its
+        own: a sphere's kick, wall test and loop cost about 45 ns, a pair in contact 45 ns, one not in contact 6 ns); for the kick-drift, by
         its cost a slot (a slot 1, a spinning sphere 1.34 more, each reaction buffer it folds in 0.51
         more: measured at 10,000, 11.3 ns, 15.1 ns and 5.8 ns); for the list build, by its cost a slot
         at the last build (a slot 1, a listed pair 0.68: measured at 10,000 in the pour, 136 ns and 92 ns
@@ -278,17 +278,17 @@ class ThreadedSteps:
                   m.num_planes], outputs=[self.touching])
         listed = np.minimum(c.neighbor_count.numpy()[:a], c.capacity).astype(np.float64)
         work = 1.0 + listed / 8.0 + self.touching.numpy()[:a]
-        pairs = self._split(np.concatenate([[0.0], np.cumsum(work)]))
+        pairs = self._split(work)
         # a kick folds in one reaction buffer for each pair range that ends before its slot; a spinning
         # sphere's kick also turns its orientation (integrate.py: only where w != 0)
         folds = np.searchsorted([hi for _, hi in pairs[:-1]], np.arange(a), side="right")
         spinning = np.any(st.angular_velocities.numpy()[:a] != 0, axis=1)
-        kicks = self._split(np.concatenate([[0.0], np.cumsum(1.0 + 1.34 * spinning + 0.51 * folds)]))
-        return pairs, kicks, self._split(np.concatenate([[0.0], np.cumsum(1.0 + 0.68 * listed)]))
+        return pairs, self._split(1.0 + 1.34 * spinning + 0.51 * folds), self._split(1.0 + 0.68 * listed)
 
-    def _split(self, cost: np.ndarray) -> list[tuple[int, int]]:
-        """``_ranges``' edges for the cumulative work ``cost`` (a + 1,) of the first a slots."""
-        a, T = len(cost) - 1, self.threads
+    def _split(self, work: np.ndarray) -> list[tuple[int, int]]:
+        """``_ranges``' edges for the work ``work`` (a,) of each of the first a slots."""
+        cost = np.concatenate([[0.0], np.cumsum(work)])  # (a + 1,) the work before each slot
+        a, T = len(work), self.threads
         edges = [0]
         for t in range(1, T):
             share = cost[-1] * t / T

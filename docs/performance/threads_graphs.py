@@ -16,21 +16,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import warp as wp
 
-_BARRIER = """
-    int r = __atomic_add_fetch(&rounds.data[me], 1, __ATOMIC_SEQ_CST);
-    __atomic_add_fetch(&arrivals.data[0], 1, __ATOMIC_SEQ_CST);
-    while (__atomic_load_n(&arrivals.data[0], __ATOMIC_SEQ_CST) < threads * r) { }
-    """
-
-
-@wp.func_native(_BARRIER)
-def meet(arrivals: wp.array(dtype=wp.int32), rounds: wp.array(dtype=wp.int32), me: int, threads: int):
-    ...
-
-
-@wp.kernel
-def barrier(arrivals: wp.array(dtype=wp.int32), rounds: wp.array(dtype=wp.int32), me: int, threads: int):
-    meet(arrivals, rounds, me, threads)
+from warp_dem.threads import meet_kernel as barrier  # the spin barrier the threads meet at
 
 
 @wp.kernel
