@@ -118,30 +118,48 @@ def test_a_resumed_run_on_two_threads_repeats_the_bits_of_the_run_it_continues(t
 
 
 def test_the_ranges_follow_the_work():
-    """Pair ranges split the work (a sphere 1, a pair or plane in contact 1, a listed pair not in contact
-    1/8), kick ranges the kicks' cost (a slot 1, spinning 1.34 more, a reaction buffer folded in 0.51
-    more), build ranges the build's (a slot 1, a listed pair 0.68); where the work sits in a few slots, so
-    does the edge."""
+    """Pair ranges split the work (a sphere 1, and more: 0.28 a listed pair, 0.67 a pair and 0.95 a plane
+    in contact, 0.53 a contact at the Coulomb limit, 0.78 a spinning sphere), kick ranges the kicks' cost
+    (a slot 1, spinning 1.34 more, a reaction buffer folded in 0.51 more), build ranges the build's (a
+    slot 1, a listed pair 0.68); where the work sits in a few slots, so does the edge."""
     sim = wd.Simulation(_packed_bed(), precision="float64", threads=2)
     sim.step(20)  # the floor's and side walls' contacts; every sphere spins
     a = sim.population.active
     sim.state.angular_velocities.numpy()[: a // 3] = 0.0  # (a view: host memory) a third at rest
+    x = sim.state.positions.numpy()[:a].astype(np.float64)
+    r = sim.model.particle_radius.numpy()[:a]
+    mask, i, j = sim.contacts.listed()
+    gap = np.linalg.norm(x[j] - x[i], axis=1) - (r[i] + r[j])
+    touching = gap < 0.0
+    # a spring at the Coulomb limit of the elastic normal force: 8 G* a |xi| = mu_k 4/3 E* a delta, with
+    # E* = E / (2 (1 - nu^2)) and G* = G / (2 (2 - nu)), G = E / (2 (1 + nu)), for two equal spheres;
+    # springs set at 1.2 and 0.8 times the limit, each in one contact of four: the first slide, the second not
+    e_star = MAT.youngs_modulus / (2.0 * (1.0 - MAT.poisson_ratio ** 2))
+    g_star = MAT.youngs_modulus / (2.0 * (1.0 + MAT.poisson_ratio)) / (2.0 * (2.0 - MAT.poisson_ratio))
+    limit = MAT.friction * 4.0 / 3.0 * e_star * -gap / (8.0 * g_star)
+    history = sim.contacts.contact_history.numpy().reshape(-1, 3)  # (a view)
+    rows = np.flatnonzero(mask.ravel())
+    planted = np.flatnonzero(touching)
+    for share, picked in ((1.2, planted[0::4]), (0.8, planted[2::4])):
+        history[rows[picked]] = (share * limit[picked])[:, None] * np.array([1.0, 0.0, 0.0])
+    sliding = touching & (8.0 * g_star * np.linalg.norm(history[rows], axis=1) >= 0.99 * MAT.friction * 4.0 / 3.0
+                          * e_star * -gap)
+    assert abs(sliding.sum() - len(planted[0::4])) <= 0.1 * len(planted[0::4])
     ts = sim._threaded
     ts.ranges, ts.kicks, ts.builds = ts._ranges()
     (lo0, hi0), (lo1, hi1) = ts.ranges
     assert lo0 == 0 and hi0 == lo1 and hi1 == a
-    x = sim.state.positions.numpy()[:a].astype(np.float64)
-    i, _ = sim.contacts.touching_pairs(x)
-    r = sim.model.particle_radius.numpy()[:a]
     planes = sum((((x - p) @ n) < r).astype(int) for p, n in [((0, 0, 0), (0, 0, 1)), ((0, 0, 0), (1, 0, 0)),
                  ((0, 0, 0), (0, 1, 0)), ((16 * 1e-3 * 0.99, 0, 0), (-1, 0, 0)), ((0, 16 * 1e-3 * 0.99, 0), (0, -1, 0))])
     assert planes.sum() > 100
-    listed = np.minimum(sim.contacts.neighbor_count.numpy()[:a], sim.contacts.capacity)
-    work = 1.0 + listed / 8.0 + np.bincount(i, minlength=a)[:a] + planes
-    assert abs(work[:hi0].sum() - work[hi0:].sum()) <= work.max()  # each edge at its nearest slot
-    (k0, k1), (_, k2) = ts.kicks
+    listed = mask.sum(axis=1)[:a]
     spinning = np.any(sim.state.angular_velocities.numpy()[:a] != 0, axis=1)
     assert spinning.sum() == a - a // 3
+    work = (1.0 + 0.28 * listed + 0.67 * np.bincount(i[touching], minlength=a)[:a] + 0.95 * planes
+            + 0.53 * np.bincount(i[sliding], minlength=a)[:a] + 0.78 * spinning)
+    assert abs(work[:hi0].sum() - work[hi0:].sum()) <= work.max()  # each edge at its nearest slot
+    assert np.allclose(ts.work.numpy()[:a], work, rtol=1e-6)
+    (k0, k1), (_, k2) = ts.kicks
     kick = 1.0 + 1.34 * spinning + np.where(np.arange(a) < hi0, 0.0, 0.51)  # thread 1 folds thread 0's reactions
     assert k0 == 0 and k2 == a and abs(kick[:k1].sum() - kick[k1:].sum()) <= kick.max()
     (b0, b1), (_, b2) = ts.builds

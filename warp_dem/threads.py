@@ -83,41 +83,76 @@ def meet_kernel(arrivals: wp.array(dtype=wp.int32), rounds: wp.array(dtype=wp.in
     meet(arrivals, rounds, me, threads)
 
 
+#: the pair and wall stages' cost of a slot beyond its own (1), for the pair ranges: each listed pair,
+#: each pair and plane in contact, each contact at the Coulomb limit (its force is rescaled: four
+#: divisions more, behind a branch), and a spinning sphere (a sphere that has touched another spins, so in a
+#: pour it marks where contacts are forming). Measured in the pour of 10,000 with each slot's cycles in
+#: the two stages (docs/performance/threads_cycles.py): a least-squares fit of a slot's cycles over the
+#: next 500 steps to its state at their start, rounded. The fitted weights move from run to run (the
+#: sliding one from 0.1 to 0.5), the balance less: a split at half the estimate is off by 2.1 % of the
+#: cycles measured, on average over the pour, against 5.1 % with the earlier estimate (a slot 1, a
+#: listed pair 1/8, a pair or plane in contact 1)
+WORK_LISTED, WORK_PAIR, WORK_PLANE, WORK_SLIDING, WORK_SPINNING = 0.28, 0.67, 0.95, 0.53, 0.78
+
+
 @functools.cache
-def make_touching_kernel(scalar, vec3):
-    """touching[i]: slot i's listed pairs in contact, by the pair pass's own test, and the planes it
-    touches (the threads' work estimate: a function of the state alone, so a resumed run splits its
-    slots as the run it continues)."""
+def make_work_kernel(features):
+    """work[i]: slot i's estimated cost in the pair and wall stages, in units of a slot's own (the
+    weights above), from the state alone, so a resumed run splits its slots as the run it continues. A
+    pair is in contact by the pair pass's own test; it slides where its stored spring is at the Coulomb
+    limit of the elastic normal force, |k_t xi| >= 0.99 mu_k F_n with k_t = 8 G* a and F_n = 4/3 E* a
+    delta (hertz_mindlin.py), that is 6 G* |xi| >= 0.99 mu_k E* delta (the dashpot's share of F_n is not
+    known from the state, hence the margin)."""
+    scalar, vec3, pvec, friction = features.scalar, features.vec3, features.pair_constants, features.friction
 
     @wp.kernel(module="unique")
-    def count_touching(
+    def estimate_work(
         positions: wp.array(dtype=vec3),  # (N,) m
+        angular_velocities: wp.array(dtype=vec3),  # (N,) rad/s
         particle_radius: wp.array(dtype=scalar),  # (N,) m
+        particle_material: wp.array(dtype=wp.int32),  # (N,)
+        pair_constants: wp.array(dtype=pvec),  # (M*M,)
+        num_materials: int,  # M
         neighbor_count: wp.array(dtype=wp.int32),  # (N,)
         neighbor_partner: wp.array(dtype=wp.int32),  # (N*K,)
         capacity: int,  # K
+        contact_history: wp.array(dtype=vec3),  # (N*K,) m, the tangential springs
         plane_point: wp.array(dtype=vec3),  # (P,) m, world
         plane_normal: wp.array(dtype=vec3),  # (P,) unit, into the domain
         wall_enabled: wp.array(dtype=wp.int32),  # (W,) 1 on, 0 off
         num_planes: int,  # P
-        touching: wp.array(dtype=wp.int32),  # (N,) out
+        work: wp.array(dtype=wp.float32),  # (N,) out, in units of a slot
     ):
         i = wp.tid()
         x = positions[i]
         ri = particle_radius[i]
-        n = int(0)
+        planes = int(0)
         for p in range(num_planes):
             if wall_enabled[p] != 0 and wp.dot(x - plane_point[p], plane_normal[p]) < ri:
-                n += 1
-        for k in range(wp.min(neighbor_count[i], capacity)):
+                planes += 1
+        listed = wp.min(neighbor_count[i], capacity)
+        row = particle_material[i] * num_materials
+        pairs = int(0)
+        sliding = int(0)
+        for k in range(listed):
             j = neighbor_partner[i * capacity + k]
             reach = ri + particle_radius[j]
             dist_sq = wp.length_sq(positions[j] - x)
             if dist_sq < reach * reach and dist_sq > scalar(0.0):
-                n += 1
-        touching[i] = n
+                pairs += 1
+                if wp.static(friction):
+                    c = pair_constants[row + particle_material[j]]
+                    overlap = reach - wp.sqrt(dist_sq)
+                    spring = wp.length(contact_history[i * capacity + k])
+                    if scalar(6.0) * c.shear * spring >= scalar(0.99) * c.friction * c.youngs * overlap:
+                        sliding += 1
+        spinning = float(0.0)
+        if wp.length_sq(angular_velocities[i]) > scalar(0.0):
+            spinning = 1.0
+        work[i] = (1.0 + WORK_LISTED * float(listed) + WORK_PAIR * float(pairs) + WORK_PLANE * float(planes)
+                   + WORK_SLIDING * float(sliding) + WORK_SPINNING * spinning)
 
-    return count_touching
+    return estimate_work
 
 
 @wp.kernel
@@ -189,8 +224,8 @@ class ThreadedSteps:
         self.slot_ranges = wp.zeros(2 * T, dtype=wp.int32, device=dev)  # (2T,) [lo, hi) of each thread
         self.kick_ranges = wp.zeros(2 * T, dtype=wp.int32, device=dev)  # (2T,) the same, for the kicks
         self.build_ranges = wp.zeros(2 * T, dtype=wp.int32, device=dev)  # (2T,) and for the list build
-        self.touching = wp.zeros(n, dtype=wp.int32, device=dev)  # (N,) pairs and planes in contact (the work estimate)
-        self.count = make_touching_kernel(f.scalar, f.vec3)
+        self.work = wp.zeros(n, dtype=wp.float32, device=dev)  # (N,) each slot's work in the pair and wall stages
+        self.estimate = make_work_kernel(f)
         self.arrivals = wp.zeros(1, dtype=wp.int32, device=dev)  # the barrier's count of arrivals
         self.rounds = wp.zeros(T, dtype=wp.int32, device=dev)  # (T,) each thread's arrivals
         # (T-1, ...) the walls' loads and work of threads 1.. (thread 0 adds into the simulation's own)
@@ -264,25 +299,23 @@ class ThreadedSteps:
 
     def _ranges(self) -> tuple[list[tuple[int, int]], list[tuple[int, int]], list[tuple[int, int]]]:
         """Contiguous ranges of the active slots, one a thread: for the pair and wall stages (and the cell
-        sort), about equal work each, by the contacts now (a sphere: 1, a pair or plane in contact: 1, a
-        listed pair not in contact: 1/8; measured at 10,000 spheres, before the kick had ranges of its
-        own: a sphere's kick, wall test and loop cost about 45 ns, a pair in contact 45 ns, one not in contact 6 ns); for the kick-drift, by
-        its cost a slot (a slot 1, a spinning sphere 1.34 more, each reaction buffer it folds in 0.51
-        more: measured at 10,000, 11.3 ns, 15.1 ns and 5.8 ns); for the list build, by its cost a slot
-        at the last build (a slot 1, a listed pair 0.68: measured at 10,000 in the pour, 136 ns and 92 ns
-        a build). Each edge at the slot boundary nearest its share. A range may be empty."""
+        sort), about equal work each, by ``make_work_kernel``'s estimate; for the kick-drift, by its cost
+        a slot (a slot 1, a spinning sphere 1.34 more, each reaction buffer it folds in 0.51 more:
+        measured at 10,000, 11.3 ns, 15.1 ns and 5.8 ns); for the list build, by its cost a slot at the
+        last build (a slot 1, a listed pair 0.68: measured at 10,000 in the pour, 136 ns and 92 ns a
+        build). Each edge at the slot boundary nearest its share. A range may be empty."""
         a, c, m, st = self.sim.population.active, self.sim.contacts, self.sim.model, self.sim.state
         wl = self.sim.walls
-        wp.launch(self.count, dim=a, device=self.sim.device, inputs=[st.positions, m.particle_radius,
-                  c.neighbor_count, c.neighbor_partner, c.capacity, wl.plane_point, wl.plane_normal, wl.enabled,
-                  m.num_planes], outputs=[self.touching])
-        listed = np.minimum(c.neighbor_count.numpy()[:a], c.capacity).astype(np.float64)
-        work = 1.0 + listed / 8.0 + self.touching.numpy()[:a]
-        pairs = self._split(work)
+        wp.launch(self.estimate, dim=a, device=self.sim.device, inputs=[st.positions, st.angular_velocities,
+                  m.particle_radius, m.particle_material, m.pair_constants, m.num_materials, c.neighbor_count,
+                  c.neighbor_partner, c.capacity, c.contact_history, wl.plane_point, wl.plane_normal, wl.enabled,
+                  m.num_planes], outputs=[self.work])
+        pairs = self._split(self.work.numpy()[:a].astype(np.float64))
         # a kick folds in one reaction buffer for each pair range that ends before its slot; a spinning
         # sphere's kick also turns its orientation (integrate.py: only where w != 0)
         folds = np.searchsorted([hi for _, hi in pairs[:-1]], np.arange(a), side="right")
         spinning = np.any(st.angular_velocities.numpy()[:a] != 0, axis=1)
+        listed = np.minimum(c.neighbor_count.numpy()[:a], c.capacity).astype(np.float64)
         return pairs, self._split(1.0 + 1.34 * spinning + 0.51 * folds), self._split(1.0 + 0.68 * listed)
 
     def _split(self, work: np.ndarray) -> list[tuple[int, int]]:

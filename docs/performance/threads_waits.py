@@ -114,7 +114,7 @@ def main():
         shutil.copytree(ROOT / "warp_dem", Path(tmp) / "warp_dem", ignore=shutil.ignore_patterns("__pycache__"))
         path = Path(tmp) / "warp_dem" / "threads.py"
         s = path.read_text()
-        start, end = s.index('_BARRIER = """'), s.index("@functools.cache\ndef make_touching_kernel")
+        start, end = s.index('_BARRIER = """'), s.index("#: the pair and wall stages' cost of a slot")
         s = s[:start] + BARRIER + s[end:]
         for old, new in EDITS:
             assert s.count(old) == 1, f"threads.py no longer holds: {old!r}"
