@@ -120,8 +120,9 @@ def test_a_resumed_run_on_two_threads_repeats_the_bits_of_the_run_it_continues(t
 def test_the_ranges_follow_the_work():
     """Pair ranges split the work (a sphere 1, and more: 0.28 a listed pair, 0.67 a pair and 0.95 a plane
     in contact, 0.53 a contact at the Coulomb limit, 0.78 a spinning sphere), kick ranges the kicks' cost
-    (a slot 1, spinning 1.34 more, a reaction buffer folded in 0.51 more), build ranges the build's (a
-    slot 1, a listed pair 0.68); where the work sits in a few slots, so does the edge."""
+    (a slot 1, spinning 1.34 more, a reaction buffer folded in 0.51 more, up to the last partner of the
+    buffer's thread), build ranges the build's (a slot 1, a listed pair 0.68); where the work sits in a
+    few slots, so does the edge."""
     sim = wd.Simulation(_packed_bed(), precision="float64", threads=2)
     sim.step(20)  # the floor's and side walls' contacts; every sphere spins
     a = sim.population.active
@@ -160,7 +161,9 @@ def test_the_ranges_follow_the_work():
     assert abs(work[:hi0].sum() - work[hi0:].sum()) <= work.max()  # each edge at its nearest slot
     assert np.allclose(ts.work.numpy()[:a], work, rtol=1e-6)
     (k0, k1), (_, k2) = ts.kicks
-    kick = 1.0 + 1.34 * spinning + np.where(np.arange(a) < hi0, 0.0, 0.51)  # thread 1 folds thread 0's reactions
+    reach = j[i < hi0].max() + 1  # thread 1 folds thread 0's reactions up to its last listed partner
+    assert hi0 < reach < a
+    kick = 1.0 + 1.34 * spinning + np.where((np.arange(a) >= hi0) & (np.arange(a) < reach), 0.51, 0.0)
     assert k0 == 0 and k2 == a and abs(kick[:k1].sum() - kick[k1:].sum()) <= kick.max()
     (b0, b1), (_, b2) = ts.builds
     build = 1.0 + 0.68 * listed

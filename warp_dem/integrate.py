@@ -95,7 +95,7 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
         t = torques[i]
         if wp.static(threaded):  # the reactions of the pairs of threads whose pair range ends before i
             for k in range(span.ranges.shape[0] // 2 - 1):
-                if i >= span.ranges[2 * k + 1]:  # (in thread order)
+                if i >= span.ranges[2 * k + 1] and i < span.reacted[k]:  # (in thread order)
                     r = k * span.slots + i
                     f = f + span.reaction_force[r]
                     t = t + span.reaction_torque[r]

@@ -59,6 +59,7 @@ def make_span(vec3):
         build_ranges: wp.array(dtype=wp.int32)  # (2T,) the same for the list build and the mesh broad phase
         reaction_force: wp.array(dtype=vec3)  # (T*N,) N: [t*N, (t+1)*N) thread t's reactions on others' slots
         reaction_torque: wp.array(dtype=vec3)  # (T*N,) N m
+        reacted: wp.array(dtype=wp.int32)  # (T,) one past the last slot thread t sent a reaction to this block
 
     return Span
 
@@ -221,6 +222,10 @@ class ThreadedSteps:
         self.decisions = [wp.zeros(1, dtype=wp.int32, device=dev) for _ in range(T)]  # (1,) each: rebuild now?
         self.reaction_force = wp.zeros(T * n, dtype=f.vec3, device=dev)  # (T*N,) N, reactions for later threads
         self.reaction_torque = wp.zeros(T * n, dtype=f.vec3, device=dev)  # (T*N,) N m
+        # (T,) one past the last slot that thread t's pair pass sent a reaction to since the block began:
+        # the kicks fold no further (partners are near in storage: in the settled pour of 10,000, thread
+        # 0's reactions reach 1,500 of thread 1's 5,100 slots)
+        self.reacted = wp.zeros(T, dtype=wp.int32, device=dev)
         self.slot_ranges = wp.zeros(2 * T, dtype=wp.int32, device=dev)  # (2T,) [lo, hi) of each thread
         self.kick_ranges = wp.zeros(2 * T, dtype=wp.int32, device=dev)  # (2T,) the same, for the kicks
         self.build_ranges = wp.zeros(2 * T, dtype=wp.int32, device=dev)  # (2T,) and for the list build
@@ -249,6 +254,7 @@ class ThreadedSteps:
             span.thread, span.slots, span.ranges = t, n, self.slot_ranges
             span.kick_ranges, span.build_ranges = self.kick_ranges, self.build_ranges
             span.reaction_force, span.reaction_torque = self.reaction_force, self.reaction_torque
+            span.reacted = self.reacted
             d = n  # every stage's launch: all the slots (the module docstring)
             kicks = {k: launch(kick, own(inputs[k], t, word, span), d) for k in ("open", "mid", "close")}
             forces = [launch(pair, own(inputs["pair"], t, word, span), d)]
@@ -311,11 +317,17 @@ class ThreadedSteps:
                   c.neighbor_partner, c.capacity, c.contact_history, wl.plane_point, wl.plane_normal, wl.enabled,
                   m.num_planes], outputs=[self.work])
         pairs = self._split(self.work.numpy()[:a].astype(np.float64))
-        # a kick folds in one reaction buffer for each pair range that ends before its slot; a spinning
-        # sphere's kick also turns its orientation (integrate.py: only where w != 0)
-        folds = np.searchsorted([hi for _, hi in pairs[:-1]], np.arange(a), side="right")
+        # a kick folds in the reaction buffer of each thread whose pair range ends before its slot, up to
+        # the last partner in that range's lists; a spinning sphere's kick also turns its orientation
+        # (integrate.py: only where w != 0)
+        listed = np.minimum(c.neighbor_count.numpy()[:a], c.capacity)
+        partner = np.where(np.arange(c.capacity)[None, :] < listed[:, None],
+                           c.neighbor_partner.numpy().reshape(-1, c.capacity)[:a], -1)
+        folds = np.zeros(a)
+        for lo, hi in pairs[:-1]:
+            folds[hi:partner[lo:hi].max(initial=-1) + 1] += 1.0
         spinning = np.any(st.angular_velocities.numpy()[:a] != 0, axis=1)
-        listed = np.minimum(c.neighbor_count.numpy()[:a], c.capacity).astype(np.float64)
+        listed = listed.astype(np.float64)
         return pairs, self._split(1.0 + 1.34 * spinning + 0.51 * folds), self._split(1.0 + 0.68 * listed)
 
     def _split(self, work: np.ndarray) -> list[tuple[int, int]]:
@@ -354,6 +366,7 @@ class ThreadedSteps:
             word.numpy()[:] = main
         self.arrivals.zero_()
         self.rounds.zero_()
+        self.reacted.zero_()
         jobs = [self.pool.submit(self._replay, t, k) for t in range(self.threads)]
         for job in jobs:
             job.result()

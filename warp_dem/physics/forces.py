@@ -66,9 +66,6 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
     over the span's range of slots, on one of several CPU threads (threads.py), reactions on slots beyond
     the range going to the thread's buffer (``make_reaction``)."""
     scalar, vec3, pvec = features.scalar, features.vec3, features.pair_constants
-    Span = make_span(features.vec3)
-    pvec = features.pair_constants
-    scalar, vec3 = features.scalar, features.vec3
     Span = make_span(vec3)
     react = make_reaction(vec3, threaded)
     friction, single = features.friction, features.single_material
@@ -122,6 +119,7 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
         f_i = vec3(zero, zero, zero)
         t_i = vec3(zero, zero, zero)
         base = i * capacity
+        last = int(-1)  # the last partner in contact (threaded: where this thread's reactions reach)
         for k in range(wp.min(neighbor_count[i], capacity)):
             j = neighbor_partner[base + k]
             d = positions[j] - x
@@ -176,6 +174,8 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
             if wp.static(friction):  # the pair's mean spin about n turns the spring with it
                 g.twist = scalar(0.5) * wp.dot(w + w_j, n) * dt
             f_n, f_t, xi = contact_law(g, c, xi_old, v_ref, dt)
+            if wp.static(threaded):
+                last = wp.max(last, j)
             if wp.static(friction):
                 contact_history[base + k] = xi
             f = f_t - f_n * n
@@ -198,5 +198,8 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
         wp.atomic_add(forces, i, f_i)
         if wp.static(friction or rolling):
             wp.atomic_add(torques, i, t_i)
+        if wp.static(threaded):
+            if last >= span.ranges[2 * span.thread + 1]:  # the kicks fold this thread's buffer up to here
+                wp.atomic_max(span.reacted, span.thread, last + 1)
 
     return contact_forces
