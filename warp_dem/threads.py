@@ -90,9 +90,9 @@ def meet_kernel(arrivals: wp.array(dtype=wp.int32), rounds: wp.array(dtype=wp.in
 #: pour it marks where contacts are forming). Measured in the pour of 10,000 with each slot's cycles in
 #: the two stages (docs/performance/threads_cycles.py): a least-squares fit of a slot's cycles over the
 #: next 500 steps to its state at their start, rounded. The fitted weights move from run to run (the
-#: sliding one from 0.1 to 0.5), the balance less: a split at half the estimate is off by 2.1 % of the
-#: cycles measured, on average over the pour, against 5.1 % with the earlier estimate (a slot 1, a
-#: listed pair 1/8, a pair or plane in contact 1)
+#: sliding one from 0.1 to 0.5), the balance less: a split at half the estimate is off by 1.9-2.1 % of
+#: the cycles measured, on average over the pour (three runs on one thread), against 4.7-5.1 % with the
+#: earlier estimate (a slot 1, a listed pair 1/8, a pair or plane in contact 1)
 WORK_LISTED, WORK_PAIR, WORK_PLANE, WORK_SLIDING, WORK_SPINNING = 0.28, 0.67, 0.95, 0.53, 0.78
 
 
