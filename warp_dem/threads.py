@@ -24,7 +24,8 @@ What each stage may touch, so that no two threads write one word:
 - the pair pass: thread t computes the pairs (i, j > i) of its own i; the reaction on a j in its own
   range goes to ``forces[j]``, on a j beyond it to thread t's own reaction buffer (``Span``), which the
   owner of j folds into ``forces[j]`` at its next kick (ranges are in ascending order, so only threads
-  after t receive thread t's reactions);
+  after t receive thread t's reactions), as far as ``Span.reacted[t]``, the mark thread t's pair pass
+  raises past the last slot it sent a reaction to in the block;
 - the status word: each thread writes its own copy, merged (max; min for the error step) on the host;
   a rebuild is decided by every thread alike from all the copies' flags (``decide_kernel``).
 The sums over a particle's pairs are then added in another order than on one thread, so results agree
