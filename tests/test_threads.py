@@ -60,6 +60,26 @@ def test_two_spheres_one_on_each_thread_collide_as_on_one_thread():
     assert np.array_equal(_state(one), _state(two))
 
 
+def test_a_blow_up_on_the_second_thread_names_the_step_one_thread_names():
+    """A head-on impact too fast for the material, in the second thread's range: the overlap detector
+    fires in that thread's pair pass and reads the step from that thread's own status word, which its
+    kick counts though slot 0 is not in its range."""
+    found = []
+    for threads in (1, 2):
+        s = wd.Scene(gravity=(0.0, 0.0, 0.0))
+        s.add_spheres([[0.0, 0.0, 0.0], [0.0, 0.0, 0.01], [0.02, 0.02, 0.02], [0.0225, 0.02, 0.02]], 1e-3, MAT,
+                      velocities=[[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [20.0, 0.0, 0.0], [-20.0, 0.0, 0.0]])
+        sim = wd.Simulation(s, precision="float64", threads=threads)
+        if threads == 2:  # the colliding pair (ids 2 and 3) is the second thread's
+            (_, hi), _ = sim._threaded.ranges
+            assert sorted(sim.state.particle_id.numpy()[hi:4].tolist()) == [2, 3]
+        with pytest.raises(wd.SimulationError) as err:
+            sim.step(1000)
+        found.append((err.value.step, err.value.particles, err.value.causes))
+    one, two = found
+    assert one == two and one[2] == ("overlap",) and 0 < one[0] < 100
+
+
 def test_a_packed_bed_on_two_threads_agrees_with_one_to_round_off():
     one = wd.Simulation(_packed_bed(), precision="float64", threads=1, check_every=100)
     two = wd.Simulation(_packed_bed(), precision="float64", threads=2, check_every=100)

@@ -69,16 +69,16 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
     ):
         i = wp.tid()
         if wp.static(threaded):
-            first = span.kick_ranges[2 * span.thread]
-            end = span.kick_ranges[2 * span.thread + 1]
-            if i == 0 and (first > 0 or end == first) and drift_dt > scalar(0.0):  # slot 0's once-a-step work
-                for k in range(num_walls):
-                    wall_force[num_walls + k] = wall_force[num_walls + k] + wall_force[k]
-                    wall_torque[num_walls + k] = wall_torque[num_walls + k] + wall_torque[k]
-                    wall_force[k] = wp.vec3d(0.0, 0.0, 0.0)
-                    wall_torque[k] = wp.vec3d(0.0, 0.0, 0.0)
-                status[dg.STEP] = status[dg.STEP] + 1
-            if i < first or i >= end:
+            if i < span.kick_ranges[2 * span.thread] or i >= span.kick_ranges[2 * span.thread + 1]:
+                # slot 0 beyond this thread's range: its task still does the once-a-step work on this
+                # thread's own loads and status word (tested here, not in every task of the range)
+                if i == 0 and drift_dt > scalar(0.0):
+                    for k in range(num_walls):
+                        wall_force[num_walls + k] = wall_force[num_walls + k] + wall_force[k]
+                        wall_torque[num_walls + k] = wall_torque[num_walls + k] + wall_torque[k]
+                        wall_force[k] = wp.vec3d(0.0, 0.0, 0.0)
+                        wall_torque[k] = wp.vec3d(0.0, 0.0, 0.0)
+                    status[dg.STEP] = status[dg.STEP] + 1
                 return
         zero = scalar(0.0)
         if i == 0 and drift_dt > zero:  # (the thread that owns slot 0)
