@@ -25,7 +25,7 @@ import warp as wp
 
 from . import diagnostics as dg
 from .model import Model
-from .threads import make_span
+from .threads import make_span, outside
 
 
 @wp.func
@@ -77,7 +77,7 @@ def make_cell_kernel(scalar, threaded: bool = False):
         # threads) gives the same array.
         k = wp.tid()
         if wp.static(threaded):
-            if k < span.ranges[2 * span.thread] or k >= span.ranges[2 * span.thread + 1]:
+            if outside(span.ranges, span.thread, k):
                 return
         j = wp.hash_grid_point_id(grid, k)
         active = status[dg.ACTIVE]
@@ -156,7 +156,7 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
                 if span.thread == 0:
                     status[dg.REBUILDS] = status[dg.REBUILDS] + 1
             first = -1
-            if i < span.build_ranges[2 * span.thread] or i >= span.build_ranges[2 * span.thread + 1]:
+            if outside(span.build_ranges, span.thread, i):
                 return
         # In place: thread i reads and writes only i's own slots. The old pairs still within reach are
         # kept first (compacted, springs and all); the cell walk then appends the new ones. The

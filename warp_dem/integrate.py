@@ -16,7 +16,7 @@ import functools
 import warp as wp
 
 from . import diagnostics as dg
-from .threads import make_span
+from .threads import make_span, outside
 
 
 @functools.cache
@@ -69,7 +69,7 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
     ):
         i = wp.tid()
         if wp.static(threaded):
-            if i < span.kick_ranges[2 * span.thread] or i >= span.kick_ranges[2 * span.thread + 1]:
+            if outside(span.kick_ranges, span.thread, i):
                 # slot 0 beyond this thread's range: its task still does the once-a-step work on this
                 # thread's own loads and status word (tested here, not in every task of the range)
                 if i == 0 and drift_dt > scalar(0.0):

@@ -65,6 +65,13 @@ def make_span(vec3):
     return Span
 
 
+@wp.func
+def outside(ranges: wp.array(dtype=wp.int32), thread: int, i: int):
+    """Whether slot i lies outside ``thread``'s range [ranges[2t], ranges[2t+1]): every threaded stage's
+    first test (its launch covers every slot)."""
+    return i < ranges[2 * thread] or i >= ranges[2 * thread + 1]
+
+
 # A spin barrier between the threads, in native code (GCC atomics: a full fence, so every write before
 # it is seen after it). ``rounds[me]`` counts this thread's arrivals; the r-th meeting is passed once
 # all ``threads`` have arrived r times. Both arrays are zeroed before each block.

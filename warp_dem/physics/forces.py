@@ -16,7 +16,7 @@ from ..model import Features
 from .constants import contact_geometry_struct
 from .hertz_mindlin import make_contact_law
 from .rolling import make_rolling_law
-from ..threads import make_span
+from ..threads import make_span, outside
 
 
 @functools.cache
@@ -103,7 +103,7 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
     ):
         i = wp.tid()
         if wp.static(threaded):
-            if i < span.ranges[2 * span.thread] or i >= span.ranges[2 * span.thread + 1]:
+            if outside(span.ranges, span.thread, i):
                 return
         if i >= status[dg.ACTIVE]:  # an inactive slot (capacity not in use): no particle, no pairs
             return

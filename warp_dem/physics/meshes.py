@@ -23,7 +23,7 @@ import functools
 import warp as wp
 
 from .. import diagnostics as dg
-from ..threads import make_span
+from ..threads import make_span, outside
 
 
 @functools.cache
@@ -110,7 +110,7 @@ def make_candidates_kernel(scalar, moving: bool = False, threaded: bool = False)
     ):
         i = wp.tid()
         if wp.static(threaded):
-            if i < span.build_ranges[2 * span.thread] or i >= span.build_ranges[2 * span.thread + 1]:
+            if outside(span.build_ranges, span.thread, i):
                 return
         if i >= status[dg.ACTIVE]:
             return

@@ -32,7 +32,7 @@ from .. import diagnostics as dg
 from .forces import make_particle_motion
 from .meshes import make_closest_point
 from .walls import make_wall_contact, make_wall_load
-from ..threads import make_span
+from ..threads import make_span, outside
 
 
 @functools.cache
@@ -304,7 +304,7 @@ def make_wall_pass_kernel(features, predicted: bool = False, threaded: bool = Fa
     ):
         i = wp.tid()
         if wp.static(threaded):
-            if i < span.ranges[2 * span.thread] or i >= span.ranges[2 * span.thread + 1]:
+            if outside(span.ranges, span.thread, i):
                 return
         if i >= status[dg.ACTIVE]:
             return
