@@ -107,7 +107,8 @@ WORK_LISTED, WORK_PAIR, WORK_PLANE, WORK_SLIDING, WORK_SPINNING = 0.28, 0.67, 0.
 @functools.cache
 def make_work_kernel(features):
     """work[i]: slot i's estimated cost in the pair and wall stages, in units of a slot's own (the
-    weights above), from the state alone, so a resumed run splits its slots as the run it continues. A
+    weights above), from the state alone, so a resumed run splits its slots as the run it continues; and
+    for the kick ranges, last_partner[i], slot i's last listed partner (-1 for none), and spinning[i]. A
     pair is in contact by the pair pass's own test; it slides where its stored spring is at the Coulomb
     limit of the elastic normal force, |k_t xi| >= 0.99 mu_k F_n with k_t = 8 G* a and F_n = 4/3 E* a
     delta (hertz_mindlin.py), that is 6 G* |xi| >= 0.99 mu_k E* delta (the dashpot's share of F_n is not
@@ -131,6 +132,8 @@ def make_work_kernel(features):
         wall_enabled: wp.array(dtype=wp.int32),  # (W,) 1 on, 0 off
         num_planes: int,  # P
         work: wp.array(dtype=wp.float32),  # (N,) out, in units of a slot
+        last_partner: wp.array(dtype=wp.int32),  # (N,) out, the largest listed partner's slot, -1 for none
+        spinning: wp.array(dtype=wp.int32),  # (N,) out, 1 where w != 0
     ):
         i = wp.tid()
         x = positions[i]
@@ -143,8 +146,10 @@ def make_work_kernel(features):
         row = particle_material[i] * num_materials
         pairs = int(0)
         sliding = int(0)
+        last = int(-1)
         for k in range(listed):
             j = neighbor_partner[i * capacity + k]
+            last = wp.max(last, j)
             reach = ri + particle_radius[j]
             dist_sq = wp.length_sq(positions[j] - x)
             if dist_sq < reach * reach and dist_sq > scalar(0.0):
@@ -155,11 +160,13 @@ def make_work_kernel(features):
                     spring = wp.length(contact_history[i * capacity + k])
                     if scalar(6.0) * c.shear * spring >= scalar(0.99) * c.friction * c.youngs * overlap:
                         sliding += 1
-        spinning = float(0.0)
+        spins = int(0)
         if wp.length_sq(angular_velocities[i]) > scalar(0.0):
-            spinning = 1.0
+            spins = 1
         work[i] = (1.0 + WORK_LISTED * float(listed) + WORK_PAIR * float(pairs) + WORK_PLANE * float(planes)
-                   + WORK_SLIDING * float(sliding) + WORK_SPINNING * spinning)
+                   + WORK_SLIDING * float(sliding) + WORK_SPINNING * float(spins))
+        last_partner[i] = last
+        spinning[i] = spins
 
     return estimate_work
 
@@ -238,6 +245,8 @@ class ThreadedSteps:
         self.kick_ranges = wp.zeros(2 * T, dtype=wp.int32, device=dev)  # (2T,) the same, for the kicks
         self.build_ranges = wp.zeros(2 * T, dtype=wp.int32, device=dev)  # (2T,) and for the list build
         self.work = wp.zeros(n, dtype=wp.float32, device=dev)  # (N,) each slot's work in the pair and wall stages
+        self.last_partner = wp.zeros(n, dtype=wp.int32, device=dev)  # (N,) each slot's last listed partner, -1 for none
+        self.spinning = wp.zeros(n, dtype=wp.int32, device=dev)  # (N,) 1 where the sphere spins
         self.estimate = make_work_kernel(f)
         self.arrivals = wp.zeros(1, dtype=wp.int32, device=dev)  # the barrier's count of arrivals
         self.rounds = wp.zeros(T, dtype=wp.int32, device=dev)  # (T,) each thread's arrivals
@@ -323,24 +332,22 @@ class ThreadedSteps:
         wp.launch(self.estimate, dim=a, device=self.sim.device, inputs=[st.positions, st.angular_velocities,
                   m.particle_radius, m.particle_material, m.pair_constants, m.num_materials, c.neighbor_count,
                   c.neighbor_partner, c.capacity, c.contact_history, wl.plane_point, wl.plane_normal, wl.enabled,
-                  m.num_planes], outputs=[self.work])
-        pairs = self._split(self.work.numpy()[:a].astype(np.float64))
+                  m.num_planes], outputs=[self.work, self.last_partner, self.spinning])
+        pairs = self._split(self.work.numpy()[:a])
         # a kick folds in the reaction buffer of each thread whose pair range ends before its slot, up to
         # the last partner in that range's lists; a spinning sphere's kick also turns its orientation
-        # (integrate.py: only where w != 0)
-        listed = np.minimum(c.neighbor_count.numpy()[:a], c.capacity)
-        partner = np.where(np.arange(c.capacity)[None, :] < listed[:, None],
-                           c.neighbor_partner.numpy().reshape(-1, c.capacity)[:a], -1)
-        folds = np.zeros(a)
+        # (integrate.py: only where w != 0). (Only (N,) arrays cross to the host: at 1,000,000 spheres the
+        # lists' (N, K) copy made a split cost 112 ms.)
+        kick = 1.0 + 1.34 * self.spinning.numpy()[:a]
+        last = self.last_partner.numpy()[:a]
         for lo, hi in pairs[:-1]:
-            folds[hi:partner[lo:hi].max(initial=-1) + 1] += 1.0
-        spinning = np.any(st.angular_velocities.numpy()[:a] != 0, axis=1)
-        listed = listed.astype(np.float64)
-        return pairs, self._split(1.0 + 1.34 * spinning + 0.51 * folds), self._split(1.0 + 0.68 * listed)
+            kick[hi:last[lo:hi].max(initial=-1) + 1] += 0.51
+        listed = np.minimum(c.neighbor_count.numpy()[:a], c.capacity)
+        return pairs, self._split(kick), self._split(1.0 + 0.68 * listed)
 
     def _split(self, work: np.ndarray) -> list[tuple[int, int]]:
         """``_ranges``' edges for the work ``work`` (a,) of each of the first a slots."""
-        cost = np.concatenate([[0.0], np.cumsum(work)])  # (a + 1,) the work before each slot
+        cost = np.concatenate([[0.0], np.cumsum(work, dtype=np.float64)])  # (a + 1,) the work before each slot
         a, T = len(work), self.threads
         edges = [0]
         for t in range(1, T):
