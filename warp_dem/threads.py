@@ -336,8 +336,9 @@ class ThreadedSteps:
         pairs = self._split(self.work.numpy()[:a])
         # a kick folds in the reaction buffer of each thread whose pair range ends before its slot, up to
         # the last partner in that range's lists; a spinning sphere's kick also turns its orientation
-        # (integrate.py: only where w != 0). (Only (N,) arrays cross to the host: at 1,000,000 spheres the
-        # lists' (N, K) copy made a split cost 112 ms.)
+        # (integrate.py: only where w != 0). Only (N,) arrays cross to the host: with the lists' (N, K)
+        # partners read here instead, a split of 1,000,000 spheres took 119 ms, against 50 ms
+        # (docs/performance/threads_split.py)
         kick = 1.0 + 1.34 * self.spinning.numpy()[:a]
         last = self.last_partner.numpy()[:a]
         for lo, hi in pairs[:-1]:

@@ -55,6 +55,8 @@ def main():
     p.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
     p.add_argument("--out", type=Path, default=None)
     a = p.parse_args()
+    if a.block < 1 or a.steps < a.block or a.steps % a.block:
+        p.error(f"--steps {a.steps} must be a positive multiple of --block {a.block} (each block is timed whole)")
     if a.child is not None:
         child(a.particles, a.child, a.block, a.steps)
         return
