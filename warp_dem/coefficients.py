@@ -22,7 +22,8 @@ from .timestep import automatic_dt, expected_impact_speed, peak_overlap
 #: one (0.4 t_R, t_H/10: still stable), the automatic dt (0.2 t_R, t_H/20) having that margin
 STIFFER = 2.0
 #: the fields of a Material that can change (density would change the spheres' masses)
-FIELDS = ("youngs_modulus", "poisson_ratio", "restitution", "friction", "static_friction", "rolling_friction")
+FIELDS = ("youngs_modulus", "poisson_ratio", "restitution", "friction", "static_friction", "rolling_friction",
+          "cohesion")
 
 
 def material_index(who: str, material, materials: list, names: list) -> int:
@@ -93,6 +94,10 @@ def change(scene, plan, names: list, material, fields: dict):
                              "compiled without (every pair had none): a change that needs another compilation is "
                              "refused; start a new Simulation with it (or build this one with specialize=False, "
                              "which compiles every kind of contact)")
+    if now.cohesion != f.cohesion and now.cohesion:
+        raise ValueError(f"{who}: {label}: {_given(fields)} needs the cohesion model {now.cohesion!r}, which this "
+                         f"simulation's kernels were compiled without (they have {f.cohesion or 'none'!r}): start a new "
+                         "Simulation with it")
     rayleigh, peak = plan.rayleigh_time, plan.peak_overlap
     if design.num_spheres:  # (none: every sphere has left and none comes, no contact to resolve)
         before, _ = automatic_dt(plan.host_pairs, with_inlet_spheres(scene))

@@ -14,6 +14,7 @@ import warp as wp
 
 from . import diagnostics as dg
 from .precision import types
+from .cohesion import well_depth
 from .timestep import fall_heights
 
 
@@ -90,7 +91,22 @@ class EnergyBudget:
         youngs = max(c.youngs for row in m.pairs + m.wall_pairs for c in row)
         contacts = max(a, 1) * (6 + min(m.num_planes, 3))
         resolution = contacts * 8.0 / 15.0 * youngs * np.sqrt(m.radius_max) * (4.0 * eps * size) ** 2.5
-        return e0 + w0, max(self.kinetic() + w0 + fall + noise, resolution, 1e-300)
+        sticky = self.cohesive_wells()
+        return e0 + w0 + sticky, max(self.kinetic() + w0 + fall + noise + sticky, resolution, 1e-300)
+
+    def cohesive_wells(self) -> float:
+        """The energy [J] cohesion can give the motion: every contact a sphere can have (6 neighbours, 3
+        walls), each at the deepest well of its sticky pairs (cohesion.well_depth, with R* = R); 0 for a dry
+        scene."""
+        m, a = self.model, self.population.active
+        kind = m.features.cohesion
+        sticky = [c for row in m.pairs + m.wall_pairs for c in row if c.cohesion]
+        if not kind or not sticky or not a:
+            return 0.0
+        youngs = min(c.youngs for c in sticky)
+        strength = max(c.adhesion for c in sticky)
+        wells = well_depth(kind, strength, youngs, m.radius_np[:a].astype(np.float64))
+        return float(np.sum(wells) * (6 + min(m.num_walls, 3)))
 
     def restart(self) -> None:
         """The budget starts again from the state now (``bound`` and ``scale`` recomputed)."""

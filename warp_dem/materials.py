@@ -12,6 +12,7 @@ import math
 import numbers
 from dataclasses import dataclass
 
+from . import cohesion as coh
 from . import validate as ck
 from .restitution import beta_no_tension, zeta_viscous
 
@@ -27,7 +28,8 @@ class Material:
 
     density [kg/m^3] > 0, youngs_modulus [Pa] > 0, 0 <= poisson_ratio < 0.5,
     0 < restitution <= 1 (normal coefficient of restitution), friction >= 0 (kinetic, mu_k),
-    static_friction >= friction (mu_s; None means equal to friction), rolling_friction >= 0 (mu_r).
+    static_friction >= friction (mu_s; None means equal to friction), rolling_friction >= 0 (mu_r),
+    cohesion: None or a cohesion model (``wd.SJKR``; cohesion.py), for its pairs and its rigid walls.
     """
 
     density: float
@@ -37,8 +39,10 @@ class Material:
     friction: float
     static_friction: float | None = None
     rolling_friction: float = 0.0
+    cohesion: object = None
 
     def __post_init__(self):
+        coh.check("Material: cohesion", self.cohesion)
         for name in ("density", "youngs_modulus", "poisson_ratio", "restitution", "friction", "static_friction",
                      "rolling_friction"):  # numpy scalars are welcome; store plain floats
             value = getattr(self, name)
@@ -85,6 +89,8 @@ class PairParameters:
     static_friction: float
     friction: float
     rolling_friction: float
+    cohesion: str = ""  # the pair's cohesion model ("" none, "sjkr"; cohesion.py)
+    adhesion: float = 0.0  # its strength: k [J/m^3] of "sjkr"
 
 
 def _inv_term(m: Material | None, shear: bool) -> float:
@@ -123,4 +129,5 @@ def pair_parameters(a: Material, b: Material | None, damping: str = "restitution
         static_friction=min(a.mu_s, other.mu_s),
         friction=min(a.friction, other.friction),
         rolling_friction=min(a.rolling_friction, other.rolling_friction),
+        **dict(zip(("cohesion", "adhesion"), coh.pair_cohesion(a.cohesion, other.cohesion))),
     )

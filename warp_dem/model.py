@@ -31,6 +31,7 @@ class Features:
     wall_loads: bool = False  # the force passes add up the loads on the walls (Simulation(wall_loads=))
     tangential: str = "incremental"  # the tangential spring's form (physics/hertz_mindlin.py)
     sampled_walls: bool = False  # some wall follows a SampledMotion (its pose table in the pose stage)
+    cohesion: str = ""  # the scene's cohesion model ("" none, "sjkr"; cohesion.py), where some pair is cohesive
 
     @property
     def rotation(self) -> bool:
@@ -54,7 +55,7 @@ class Features:
         """The ``PairConstants`` struct of this precision (physics/constants.py)."""
         from .physics.constants import pair_constants_struct
 
-        return pair_constants_struct(self.scalar)
+        return pair_constants_struct(self.scalar, self.cohesion)
 
 
 def sphere_mass_inertia(scene: Scene, radii=None, material_index=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -143,6 +144,10 @@ def scene_features(scene: Scene, host: HostPairs, precision: str = "float32", da
     pairs, walls = host.pairs, host.wall_pairs
     friction = any(c.static_friction > 0 for row in pairs + walls for c in row)
     rolls = any(c.rolling_friction > 0 for row in pairs + walls for c in row)
+    kinds = sorted({c.cohesion for row in pairs + walls for c in row if c.cohesion and c.adhesion > 0})
+    if len(kinds) > 1:
+        raise ValueError(f"cohesion: the scene's materials use the models {kinds}; allowed: one cohesion model per scene")
+    cohesion = kinds[0] if kinds else ""
     meshes = bool(scene.meshes)
     every_wall = list(scene.planes) + list(scene.meshes)
     moving = any(wall.motion is not None or any(wall.surface_velocity) for wall in every_wall)
@@ -153,11 +158,12 @@ def scene_features(scene: Scene, host: HostPairs, precision: str = "float32", da
     if specialize:  # compile only the physics the scene uses
         return Features(scalar=scalar, friction=friction, walls=len(scene.planes) > 0, damping=damping,
                         rolling=rolling if rolls else "", single_material=len(scene.materials) == 1, meshes=meshes,
-                        moving_walls=moving, wall_loads=loads, tangential=tangential, sampled_walls=sampled)
+                        moving_walls=moving, wall_loads=loads, tangential=tangential, sampled_walls=sampled,
+                        cohesion=cohesion)
     # the general kernels, for measuring what the specialisation saves
     return Features(scalar=scalar, friction=True, walls=True, damping=damping, rolling=rolling,
                     single_material=False, meshes=meshes, moving_walls=True, wall_loads=True, tangential=tangential,
-                    sampled_walls=sampled)
+                    sampled_walls=sampled, cohesion=cohesion)
 
 
 def scene_radius_range(scene: Scene) -> tuple[float, float]:
@@ -219,9 +225,10 @@ class Model:
 
         # device pair constants: (M*M,) of sphere materials a, b at a*M + b; (M*W,) of material a and wall
         # w at a*W + w
-        self.pair_constants = pair_constants_array([c for row in host.pairs for c in row], scalar, device)
+        cohesion = features.cohesion
+        self.pair_constants = pair_constants_array([c for row in host.pairs for c in row], scalar, device, cohesion)
         wall_rows = [c for row in host.wall_pairs for c in row] or [pair_parameters(mats[0], None, damping)]
-        self.wall_constants = pair_constants_array(wall_rows, scalar, device)
+        self.wall_constants = pair_constants_array(wall_rows, scalar, device, cohesion)
         pts = np.array([p.point for p in scene.planes]).reshape(-1, 3) if npl else np.zeros((1, 3))
         nrm = np.array([p.normal for p in scene.planes]).reshape(-1, 3) if npl else np.zeros((1, 3))
         self.plane_point_body = arr(pts, vec3)  # (P,) m, where each plane passes at t = 0 (its body frame)
@@ -293,7 +300,7 @@ class Model:
         rows = [c for row in host.pairs for c in row]
         wall_rows = [c for row in host.wall_pairs for c in row] or [pair_parameters(scene.materials[0], None, damping)]
         for target, values in ((self.pair_constants, rows), (self.wall_constants, wall_rows)):
-            fresh = pair_constants_array(values, scalar, self.device)
+            fresh = pair_constants_array(values, scalar, self.device, self.features.cohesion)
             if fresh.shape != target.shape:
                 raise ValueError(f"set_pairs: {fresh.shape[0]} pair rows for {target.shape[0]}: the materials or walls "
                                  "changed in number")

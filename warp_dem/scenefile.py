@@ -66,6 +66,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import cohesion
 from . import validate as ck
 from .distributions import Radii
 from .files import atomic_path, write_text
@@ -395,7 +396,11 @@ def _build(r: _Reader, doc: dict):
     materials = {}
     tables = doc.get("materials", {})
     for name, m in r.table("materials", tables, tuple(tables)).items():  # any names; each a Material's fields
-        materials[name] = r.call(f"materials.{name}", Material, **r.table(f"materials.{name}", m, MATERIAL_KEYS))
+        fields = dict(r.table(f"materials.{name}", m, MATERIAL_KEYS))
+        if "cohesion" in fields:  # an inline table: {model = "sjkr", energy_density = 3e5}
+            fields["cohesion"] = r.call(f"materials.{name}.cohesion", cohesion.from_table, f"materials.{name}",
+                                        fields["cohesion"])
+        materials[name] = r.call(f"materials.{name}", Material, **fields)
         scene.material_index_of(materials[name])  # numbered in the file's order: the material index of the outputs
     walls, stages = {}, []
     for k, d in enumerate(r.tables("walls", doc.get("walls", []))):
@@ -535,7 +540,8 @@ def _scene_doc(scene: Scene, link) -> tuple[dict, dict]:
         return None if m is None else names[scene.materials.index(m)]
 
     doc = {"gravity": list(scene.gravity),
-           "materials": {names[k]: {f: getattr(m, f) for f in MATERIAL_KEYS if getattr(m, f) is not None}
+           "materials": {names[k]: {f: cohesion.to_table(getattr(m, f)) if f == "cohesion" else getattr(m, f)
+                                    for f in MATERIAL_KEYS if getattr(m, f) is not None}
                          for k, m in enumerate(scene.materials)}}
     groups, walls = {}, []
     for kind, index in scene.wall_refs:

@@ -69,8 +69,9 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
     Span = make_span(vec3)
     react = make_reaction(vec3, threaded)
     friction, single = features.friction, features.single_material
-    contact_law = make_contact_law(scalar, friction, features.damping, features.tangential)
-    geometry = contact_geometry_struct(scalar)
+    cohesive = bool(features.cohesion)
+    contact_law = make_contact_law(scalar, friction, features.damping, features.tangential, features.cohesion)
+    geometry = contact_geometry_struct(scalar, features.cohesion)
     rolling = bool(features.rolling)
     spring = features.rolling_history  # the rolling model keeps a spring per contact (epsd2)
     rolling_law = make_rolling_law(scalar, features.rolling or "cdt")
@@ -174,6 +175,11 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
             g.r_eff = ri * rj / (ri + rj)
             g.m_eff = mi * mj / (mi + mj)
             g.twist = zero
+            if wp.static(cohesive):
+                # the intersection circle's area pi a^2, a^2 = delta (2S - delta)(2R_i - delta)(2R_j - delta)/(4 d^2)
+                # (LIGGGHTS cohesion_model_sjkr.h, factored so that it keeps its digits at small overlaps)
+                g.area = (scalar(wp.pi) * overlap * (scalar(2.0) * reach - overlap) * (scalar(2.0) * ri - overlap)
+                          * (scalar(2.0) * rj - overlap) / (scalar(4.0) * dist_sq))
             if wp.static(friction):  # the pair's mean spin about n turns the spring with it
                 g.twist = scalar(0.5) * wp.dot(w + w_j, n) * dt
             f_n, f_t, xi = contact_law(g, c, xi_old, damping_reference_speed, dt)
@@ -192,8 +198,11 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
                 m_old = xi_zero
                 if wp.static(spring):
                     m_old = contact_rolling[base + k]
+                f_roll = f_n
+                if wp.static(cohesive):  # the net normal force's size, as the Coulomb limit takes it
+                    f_roll = wp.abs(f_n)
                 m_r, m_hist = rolling_law(n, overlap, w - w_j, m_old, ri * rj / (ri + rj), c.shear,
-                                          f_n, c.rolling_friction, dt)
+                                          f_roll, c.rolling_friction, dt)
                 if wp.static(spring):
                     contact_rolling[base + k] = m_hist
                 t_i = t_i + m_r

@@ -52,16 +52,17 @@ TANGENTIAL = ("incremental", "total")
 
 @functools.cache
 def _make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "restitution",
-                   tangential: str = "incremental"):
+                   tangential: str = "incremental", cohesive: bool = False):
     """Return ``pair_law(normal, overlap, v_contact, v_damp, twist, xi, r_eff, m_eff, youngs, shear, damping,
-    mu_s, mu_k, v_ref, dt) -> (f_n, f_t, xi_new)`` for ``scalar`` (wp.float32 or wp.float64), the body of
+    mu_s, mu_k, v_ref, dt, pull) -> (f_n, f_t, xi_new)`` for ``scalar`` (wp.float32 or wp.float64), the body of
     ``make_contact_law`` (which every force pass calls; tests and validation call that one too).
 
     ``friction=False`` compiles the frictionless law (f_t = 0, no history); ``damping`` selects the form;
     ``tangential`` the spring's form, "incremental" or "total" (see the module docstring). ``v_damp`` is
     the contact velocity the dashpots see (e.g. a predicted full-step velocity), while the spring
     integrates ``v_contact`` (the half-step velocity, the exact mid-step displacement rate); ``twist``
-    [rad] is the pair's rotation about n over this step.
+    [rad] is the pair's rotation about n over this step. ``cohesive``: the normal force less ``pull`` [N]
+    (SJKR's k A), the Coulomb limit on the net force's size; otherwise ``pull`` is not read.
     """
     vec3 = types(scalar).vec3
     viscous = damping == "viscous"
@@ -88,6 +89,7 @@ def _make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "res
         mu_k: scalar,
         v_ref: scalar,  # reference impact speed of the viscous form [m/s]
         dt: scalar,  # [s]
+        pull: scalar,  # cohesive pull [N] (read by the cohesive law only)
     ):
         zero = scalar(0.0)
         v_n = wp.dot(v_damp, normal)  # d(delta)/dt, > 0 while approaching
@@ -102,6 +104,10 @@ def _make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "res
         else:
             c_n = damping * wp.sqrt(scalar(2.0) * youngs * a * m_eff)
         f_n = wp.max(f_elastic + c_n * v_n, zero)
+        limit = f_n
+        if wp.static(cohesive):
+            f_n = f_n - pull
+            limit = wp.abs(f_n)
 
         f_t = vec3(zero, zero, zero)
         xi_new = vec3(zero, zero, zero)
@@ -130,9 +136,9 @@ def _make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "res
                 c_t = damping * wp.sqrt(k_t * m_eff)
             f_t = -k_t * xi_new - c_t * v_t_damp
             f_t_len = wp.length(f_t)
-            if f_t_len > mu_s * f_n:
+            if f_t_len > mu_s * limit:
                 if f_t_len > zero:
-                    f_t = f_t * (mu_k * f_n / f_t_len)
+                    f_t = f_t * (mu_k * limit / f_t_len)
                 xi_new = -f_t / k_t
         return f_n, f_t, xi_new
 
@@ -141,20 +147,32 @@ def _make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "res
 
 @functools.cache
 def make_contact_law(scalar=wp.float32, friction: bool = True, damping: str = "restitution",
-                     tangential: str = "incremental"):
+                     tangential: str = "incremental", cohesion: str = ""):
     """Return ``contact_law(g: ContactGeometry, c: PairConstants, xi, v_ref, dt) -> (f_n, f_t, xi_new)``:
     the Hertz-Mindlin law (module docstring) applied to a contact's geometry and its pair's constants, the
     one law that sphere pairs, planes and mesh triangles share. ``friction``, ``damping`` and
-    ``tangential`` as the model's features; an unknown form raises ValueError."""
+    ``tangential`` as the model's features; ``cohesion`` the scene's cohesion model ("" or "sjkr": the
+    geometry's ``area`` and the constants' ``adhesion`` then give the pull); an unknown form raises
+    ValueError."""
     from .constants import contact_geometry_struct, pair_constants_struct
 
+    if cohesion not in ("", "sjkr"):
+        raise ValueError(f"cohesion={cohesion!r}; allowed: '', 'sjkr'")
     vec3 = types(scalar).vec3
-    geometry, constants = contact_geometry_struct(scalar), pair_constants_struct(scalar)
-    law = _make_pair_law(scalar, friction, damping, tangential)
+    geometry, constants = contact_geometry_struct(scalar, cohesion), pair_constants_struct(scalar, cohesion)
+    law = _make_pair_law(scalar, friction, damping, tangential, bool(cohesion))
+
+    if cohesion:
+        @wp.func
+        def cohesive_law(g: geometry, c: constants, xi: vec3, v_ref: scalar, dt: scalar):
+            return law(g.normal, g.overlap, g.v_contact, g.v_damp, g.twist, xi, g.r_eff, g.m_eff, c.youngs, c.shear,
+                       c.damping, c.static_friction, c.friction, v_ref, dt, c.adhesion * g.area)
+
+        return cohesive_law
 
     @wp.func
     def contact_law(g: geometry, c: constants, xi: vec3, v_ref: scalar, dt: scalar):
         return law(g.normal, g.overlap, g.v_contact, g.v_damp, g.twist, xi, g.r_eff, g.m_eff, c.youngs, c.shear,
-                   c.damping, c.static_friction, c.friction, v_ref, dt)
+                   c.damping, c.static_friction, c.friction, v_ref, dt, scalar(0.0))
 
     return contact_law

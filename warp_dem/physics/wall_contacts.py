@@ -137,7 +137,8 @@ def make_wall_consumer(features, predicted: bool = False):
     friction, spring = features.friction, features.rolling_history
     moving = features.moving_walls
     contact_point = moving or features.wall_loads  # the contact point is needed for these only
-    wall_contact = make_wall_contact(scalar, friction, features.damping, features.rolling, features.tangential)
+    wall_contact = make_wall_contact(scalar, friction, features.damping, features.rolling, features.tangential,
+                                     features.cohesion)
     add_wall_load = make_wall_load(scalar, moving, features.wall_loads)
     history = friction or spring
     K = dg.WALL_CONTACTS  # a constant, so that the loops over the slots unroll

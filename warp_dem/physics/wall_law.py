@@ -46,15 +46,16 @@ def make_wall_load(scalar=wp.float32, moving: bool = False, loads: bool = True):
 
 
 @functools.cache
-def make_wall_geometry(scalar=wp.float32):
+def make_wall_geometry(scalar=wp.float32, cohesion: str = ""):
     """Return ``wall_geometry(x, radius, mass, v, w, v_damp, w_damp, point, normal) -> ContactGeometry``:
     a sphere against the tangent plane through ``point`` with unit ``normal`` towards the sphere (an
     infinite plane, or a triangle at its closest point): n = -normal, delta = R - (x - point) . normal,
-    v_c = v + R w x n with ``v`` the sphere's velocity relative to the wall's surface there."""
+    v_c = v + R w x n with ``v`` the sphere's velocity relative to the wall's surface there; ``cohesion``:
+    the struct has the ``area`` field, which ``wall_contact`` fills."""
     from .constants import contact_geometry_struct
 
     vec3 = types(scalar).vec3
-    geometry = contact_geometry_struct(scalar)
+    geometry = contact_geometry_struct(scalar, cohesion)
 
     @wp.func
     def wall_geometry(x: vec3, radius: scalar, mass: scalar, v: vec3, w: vec3, v_damp: vec3, w_damp: vec3,
@@ -74,23 +75,25 @@ def make_wall_geometry(scalar=wp.float32):
 
 @functools.cache
 def make_wall_contact(scalar=wp.float32, friction: bool = True, damping: str = "restitution", rolling: str = "",
-                      tangential: str = "incremental"):
+                      tangential: str = "incremental", cohesion: str = ""):
     """Return ``wall_contact(i, x, radius, mass, v, w, v_damp, w_damp, v_wall, w_wall, point, normal,
     overlap, c, xi, m_old, v_ref, dt, max_overlap, status) -> (f, torque, couple, xi_new, m_new)``: one
     sphere-wall contact, the same for planes and mesh triangles. The tangent plane through ``point`` with
     unit ``normal`` (towards the sphere) at ``overlap`` (> 0); the wall moves at ``v_wall`` there and
     spins at ``w_wall``; ``c``: the pair's PairConstants; ``xi``, ``m_old``: the contact's tangential and
     rolling springs. Returns the force and torque on the sphere, the rolling couple alone (for the wall's
-    load) and the new springs; raises the wall and overlap flags of ``status``."""
+    load) and the new springs; raises the wall and overlap flags of ``status``. ``cohesion``: the scene's
+    cohesion model (the pull of SJKR on the plane's cut of the sphere, pi delta (2R - delta))."""
     from .. import diagnostics as dg
     from .constants import pair_constants_struct
     from .hertz_mindlin import make_contact_law
     from .rolling import make_rolling_law
 
     vec3 = types(scalar).vec3
-    constants = pair_constants_struct(scalar)
-    contact_law = make_contact_law(scalar, friction, damping, tangential)
-    wall_geometry = make_wall_geometry(scalar)
+    constants = pair_constants_struct(scalar, cohesion)
+    contact_law = make_contact_law(scalar, friction, damping, tangential, cohesion)
+    wall_geometry = make_wall_geometry(scalar, cohesion)
+    cohesive = bool(cohesion)
     rolling_law = make_rolling_law(scalar, rolling or "cdt")
     rolls = bool(rolling)
 
@@ -102,6 +105,8 @@ def make_wall_contact(scalar=wp.float32, friction: bool = True, damping: str = "
         g = wall_geometry(x, radius, mass, v - v_wall, w, v_damp - v_wall, w_damp, point, normal)
         g.overlap = overlap
         g.twist = scalar(0.5) * wp.dot(w + w_wall, g.normal) * dt  # the mean spin of sphere and wall about n
+        if wp.static(cohesive):
+            g.area = scalar(wp.pi) * overlap * (scalar(2.0) * radius - overlap)
         f_n, f_t, xi_new = contact_law(g, c, xi, v_ref, dt)
         if overlap > radius:
             wp.atomic_max(status, dg.WALL_PARTICLE, i + 1)
@@ -116,7 +121,10 @@ def make_wall_contact(scalar=wp.float32, friction: bool = True, damping: str = "
         if wp.static(friction):
             torque = radius * wp.cross(g.normal, f_t)
         if wp.static(rolls):
-            couple, m_new = rolling_law(g.normal, overlap, w - w_wall, m_old, radius, c.shear, f_n,
+            f_roll = f_n
+            if wp.static(cohesive):
+                f_roll = wp.abs(f_n)
+            couple, m_new = rolling_law(g.normal, overlap, w - w_wall, m_old, radius, c.shear, f_roll,
                                         c.rolling_friction, dt)
             torque = torque + couple
         return f, torque, couple, xi_new, m_new

@@ -223,12 +223,38 @@ def plot_cg_janssen(result, d):
                                              "and the hydrostatic line")
 
 
+def plot_sjkr(result, d):
+    c = _curves(result, "SJKR force")
+    if "overlap_over_r" not in c:
+        return None
+    fig, a = plt.subplots(figsize=(5.2, 3.4))
+    q = np.asarray(c["overlap_over_r"])
+    a.loglog(q, c["hertz"], "C0-", label="Hertz push")
+    a.loglog(q, c["pull_ref"], "k--", lw=1, label="k A (intersection circle, NumPy)")
+    a.loglog(q, c["pull_measured"], "C3o", ms=4, label="Hertz - F (warp_dem)")
+    a.set(xlabel="overlap / R_1", ylabel="force [N]", title="SJKR: cohesive pull of a sphere pair")
+    a.legend(fontsize=7)
+    return _save(fig, d, "sjkr_force.png"), "SJKR: the pull k A of two spheres against the overlap, over its closed form"
+
+
+def plot_sjkr_rest(result, d):
+    c = _curves(result, "SJKR rest")
+    if "t" not in c:
+        return None
+    fig, a = plt.subplots(figsize=(5.2, 3.4))
+    a.plot(np.asarray(c["t"]) * 1e3, np.asarray(c["overlap"]) * 1e6, "C0-", label="warp_dem")
+    a.axhline(float(np.asarray(c["overlap_ref"]).ravel()[0]) * 1e6, color="k", ls="--", lw=1, label="Hertz = k A")
+    a.set(xlabel="time [ms]", ylabel="overlap [um]", title="SJKR: a sticky sphere settles on a plane")
+    a.legend(fontsize=7)
+    return _save(fig, d, "sjkr_rest.png"), "SJKR: the overlap of a sticky sphere on a plane settles where Hertz = k A"
+
+
 def draw_all(result, d):
     """Draw every plot whose case ran; returns ([(file name, caption)], [failure messages])."""
     jobs = [lambda: plot_normal(result, d, "C&O T1", "test1_normal.png", "T1 sphere-sphere"),
             lambda: plot_normal(result, d, "C&O T2", "test2_normal.png", "T2 sphere-plane"),
             plot_order, plot_test3, plot_test4, plot_test5, plot_test6_8, plot_slip_to_roll, plot_rolling_stop,
-            plot_cg_floor, plot_cg_hydrostatic, plot_cg_janssen]
+            plot_cg_floor, plot_cg_hydrostatic, plot_cg_janssen, plot_sjkr, plot_sjkr_rest]
     out, failures = [], []
     for job in jobs:
         try:

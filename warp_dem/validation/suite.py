@@ -74,6 +74,9 @@ CASES = (
          "a bed between frictionless walls: A s_zz(z) = g x the coarse-grained mass above z", heavy=True),
     Case("CG Janssen", "coarse_graining", "janssen",
          "a column between walls sliding up: s_zz saturates as Janssen's law, K fitted and measured", heavy=True),
+    Case("SJKR force", "cohesion_cases", "sjkr_force",
+         "SJKR cohesion: the pull k A of sphere pairs, planes and meshes against the intersection circle's area"),
+    Case("SJKR rest", "cohesion_cases", "sjkr_rest", "a sticky sphere settles on a plane where Hertz = k A"),
     _deviation("objectivity.tangential_loop_total", "objectivity", "tangential_loop_total",
                "Known deviation of tangential='total' (a row expected to FAIL): the total-form spring returns "
                "more work than it was given around a non-proportional loop"),
