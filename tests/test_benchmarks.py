@@ -10,9 +10,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 TESTED = {"threads_sitting.py", "threads_load.py", "threads_blocks.py", "step_overhead.py", "come_and_go.py",
-          "usd_stream.py", "preview_speed.py", "liggghts_pour.py", "sensor_cost.py", "threads_alternate.py"}
+          "usd_stream.py", "preview_speed.py", "liggghts_pour.py", "sensor_cost.py", "threads_alternate.py",
+          "feature_cost.py"}
 NUMBER = r"([-+0-9.eE]+)"
 
 
@@ -140,3 +143,15 @@ def test_sensor_cost(tmp_path):
     assert int(ratio[3]) == 1 + 2 * 20 // 10  # the row add_sensor takes, then one a check
     runs = json.loads((tmp_path / "c.json").read_text())["runs"]
     assert [r["steps"] for r in runs["one plane_flow"]] == [20, 20] and runs["no sensor"][0]["particles"] == 207
+
+
+@pytest.mark.parametrize("feature", ["cohesion", "frozen"])
+def test_feature_cost(tmp_path, feature):
+    out = run("feature_cost.py", "--particles", 200, "--steps", 20, "--rounds", 2, "--feature", feature,
+              "--out", tmp_path / "c.json", cwd=tmp_path)
+    rates = re.findall(r"^round (\d)  (as it is|with \w+)\s+" + NUMBER + " particle-steps/s", out, re.M)
+    assert [(r, c) for r, c, _ in rates] == [("1", "as it is"), ("1", f"with {feature}"), ("2", f"with {feature}"),
+                                             ("2", "as it is")], out
+    ratio = re.search(rf"^with {feature} / as it is: " + NUMBER + r" \((\d+) particles, 1 thread\)", out, re.M)
+    assert ratio and float(ratio[1]) > 0 and int(ratio[2]) == 207, out
+    assert len(json.loads((tmp_path / "c.json").read_text())["runs"]["as it is"]) == 2

@@ -39,7 +39,7 @@ from .precision import types
 from .scene import Scene
 
 FORMAT = "warp_dem checkpoint"
-VERSION = 7  # 7: the compiled features, the wall loads' sums, the initial scene's identity, the options as given
+VERSION = 8  # 8: the frozen spheres, the cohesion model among the features; 7: the compiled features, the wall loads' sums, the initial scene's identity, the options as given
 # and the run's timeline (in internals); 6: the scene in scenefile's record form; 2: capacity, inlets, outlets, domain, removed particles; 3: meshes, wall motion, gravity;
 # 4: the status word lost its unused build-step slot; 5: plane and mesh springs in one keyed table
 # (wall_key, wall_history, wall_rolling), a wall-contact overflow slot in the status word
@@ -201,7 +201,7 @@ def record(scene, options, model, state, contacts, walls, status, population, ke
                 radius_range=[m.radius_min, m.radius_max], population=population.save())
     data = {"meta": np.array(json.dumps(meta)), "slot_id": slot_id.astype(np.int64), "ids": slot_id[:a][rows],
             "radii": m.radius_np[:a][rows], "material": m.material_np[:a][rows].astype(np.int64),
-            "status": status.numpy(), "position_at_build": by_id(c.position_at_build.numpy()),
+            "fixed": m.fixed_np[:a][rows].astype(np.int64), "status": status.numpy(), "position_at_build": by_id(c.position_at_build.numpy()),
             "wall_force": walls.force.numpy(), "wall_torque": walls.torque.numpy()}
     for name in _STATE + (_PREDICTED if options.integrator == "verlet_predicted" else ()):
         data[name] = by_id(getattr(st, name).numpy())
@@ -349,6 +349,9 @@ def read(path, device=None) -> Saved:
     arrays = {k[6:]: v for k, v in z.items() if k.startswith("scene_")}
     arrays.update(spheres_positions=z["positions"], spheres_radii=z["radii"], spheres_velocities=z["velocities"],
                   spheres_angular_velocities=z["angular_velocities"], spheres_material=z["material"])
+    fixed = _need(z, "fixed", (a,), where)
+    if fixed.any():
+        arrays["spheres_fixed"] = fixed
     try:
         scene = scenefile.scene_from_record(meta["scene"], arrays)
     except ValueError as e:

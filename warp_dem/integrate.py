@@ -34,14 +34,15 @@ def fold_loads(wall_force: wp.array(dtype=wp.vec3d), wall_torque: wp.array(dtype
 
 @functools.cache
 def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, leaving: bool = False,
-                          moving_meshes: bool = False, threaded: bool = False):
+                          moving_meshes: bool = False, threaded: bool = False, frozen: bool = False):
     """The kick-drift over every slot. ``leaving``: the scene has a domain or outlets; a drift that takes
     a centre out of the domain box or into an outlet box raises status[LEAVING] (the host removes the
     sphere at the next check). ``moving_meshes``: a mesh wall moves, so the list is also rebuilt once a
     sphere has moved more than skin/2 relative to a mesh, in the mesh's own frame (where its candidate
     triangles were found). ``threaded``: over the span's kick range of slots, on one of several CPU
     threads (threads.py); the kick first folds in the reactions that the pair passes of other threads
-    left for the slot. Slot 0 does the once-a-step work (the step count, the walls' sums); a thread
+    left for the slot. ``frozen``: a slot whose 1/m is 0 is a frozen sphere, held at rest (its forces
+    stay, as its load). Slot 0 does the once-a-step work (the step count, the walls' sums); a thread
     whose range lacks it does it at its first task."""
     vec3 = types(scalar).vec3
     quat = types(scalar).quat
@@ -116,6 +117,11 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
                 forces[i] = f
                 torques[i] = t
         a = f * particle_inv_mass[i] + gravity[0]
+        if wp.static(frozen):
+            if particle_inv_mass[i] == zero:  # a frozen sphere: at rest, whatever was set
+                a = vec3(zero, zero, zero)
+                velocities[i] = a
+                angular_velocities[i] = a
         v = velocities[i] + kick_dt * a
         velocities[i] = v
         w = angular_velocities[i]

@@ -31,6 +31,7 @@ class Features:
     wall_loads: bool = False  # the force passes add up the loads on the walls (Simulation(wall_loads=))
     tangential: str = "incremental"  # the tangential spring's form (physics/hertz_mindlin.py)
     sampled_walls: bool = False  # some wall follows a SampledMotion (its pose table in the pose stage)
+    frozen: bool = False  # some sphere is fixed (Scene.add_spheres(fixed=True)): 1/m = 0 marks it
     cohesion: str = ""  # the scene's cohesion model ("" none, "sjkr"; cohesion.py), where some pair is cohesive
 
     @property
@@ -159,11 +160,11 @@ def scene_features(scene: Scene, host: HostPairs, precision: str = "float32", da
         return Features(scalar=scalar, friction=friction, walls=len(scene.planes) > 0, damping=damping,
                         rolling=rolling if rolls else "", single_material=len(scene.materials) == 1, meshes=meshes,
                         moving_walls=moving, wall_loads=loads, tangential=tangential, sampled_walls=sampled,
-                        cohesion=cohesion)
+                        cohesion=cohesion, frozen=bool(np.any(scene.fixed)))
     # the general kernels, for measuring what the specialisation saves
     return Features(scalar=scalar, friction=True, walls=True, damping=damping, rolling=rolling,
                     single_material=False, meshes=meshes, moving_walls=True, wall_loads=True, tangential=tangential,
-                    sampled_walls=sampled, cohesion=cohesion)
+                    sampled_walls=sampled, cohesion=cohesion, frozen=bool(np.any(scene.fixed)))
 
 
 def scene_radius_range(scene: Scene) -> tuple[float, float]:
@@ -209,6 +210,12 @@ class Model:
         mi[:n0] = scene.material_index
         _, mass, inertia = sphere_mass_inertia(scene, r, mi)
         self.mass_np, self.radius_np, self.material_np = mass, r, mi
+        # frozen spheres: inverse mass and inertia 0 (infinite mass: they never move, a partner's m* is its own)
+        fixed = np.zeros(self.particle_slots, dtype=bool)
+        fixed[:n0] = scene.fixed
+        self.fixed_np = fixed
+        with np.errstate(divide="ignore"):
+            inv_mass, inv_inertia = np.where(fixed, 0.0, 1.0 / mass), np.where(fixed, 0.0, 1.0 / inertia)
         vec3 = features.vec3
         self._np_scalar = np_scalar
 
@@ -218,8 +225,8 @@ class Model:
 
         self.particle_radius = arr(r, scalar)  # (N,) m
         self.particle_mass = arr(mass, scalar)  # (N,) kg
-        self.particle_inv_mass = arr(1.0 / mass, scalar)  # (N,) 1/kg
-        self.particle_inv_inertia = arr(1.0 / inertia, scalar)  # (N,) 1/(kg m^2)
+        self.particle_inv_mass = arr(inv_mass, scalar)  # (N,) 1/kg, 0 for a frozen sphere
+        self.particle_inv_inertia = arr(inv_inertia, scalar)  # (N,) 1/(kg m^2), 0 for a frozen sphere
         self.particle_material = wp.array(mi, dtype=wp.int32, device=device)  # (N,)
         from .physics.constants import pair_constants_array
 
@@ -319,6 +326,7 @@ class Model:
         for a in self._particle_arrays():
             a.assign(np.ascontiguousarray(a.numpy()[perm]))
         self.mass_np, self.radius_np, self.material_np = self.mass_np[perm], self.radius_np[perm], self.material_np[perm]
+        self.fixed_np = self.fixed_np[perm]
 
     def write(self, lo: int, radii: np.ndarray, material_index: np.ndarray) -> None:
         """Fill slots [lo, lo + len(radii)) with spheres of ``radii`` [m] and materials (indices into the
@@ -332,3 +340,4 @@ class Model:
         for a, v in zip(self._particle_arrays(), values):
             a[lo:hi].assign(v)
         self.radius_np[lo:hi], self.mass_np[lo:hi], self.material_np[lo:hi] = radii, mass, material_index
+        self.fixed_np[lo:hi] = False  # (inlets make moving spheres)

@@ -387,7 +387,8 @@ def stand_in(scene: Scene, radius: float) -> Scene:
     resumed options fix dt, skin and slots, so it sets only the Rayleigh time that messages quote)."""
     return dataclasses.replace(scene, positions=np.zeros((1, 3)), radii=np.array([float(radius)]),
                                velocities=np.zeros((1, 3)), angular_velocities=np.zeros((1, 3)),
-                               material_index=np.zeros(1, dtype=np.int32), materials=list(scene.materials))
+                               material_index=np.zeros(1, dtype=np.int32), fixed=np.zeros(1, dtype=bool),
+                               materials=list(scene.materials))
 
 
 def resolve(scene: Scene, options: Options | None = None, *, restore=None, **keywords) -> Plan:

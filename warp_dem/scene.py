@@ -144,6 +144,7 @@ class Scene:
     velocities: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     angular_velocities: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     material_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
+    fixed: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (N,) frozen spheres (add_spheres)
     materials: list = field(default_factory=list)
     planes: list = field(default_factory=list)
     meshes: list = field(default_factory=list)  # warp_dem.geometry.Mesh, from add_mesh
@@ -169,6 +170,12 @@ class Scene:
         for k, m in enumerate(self.materials):
             if not isinstance(m, Material):
                 raise TypeError(f"Scene: materials[{k}]={m!r} must be a warp_dem.Material")
+        fixed = np.asarray(self.fixed)
+        if fixed.size == 0 and n > 0:  # a scene built from its fields without a fixed column: none is frozen
+            fixed = np.zeros(n, dtype=bool)
+        if fixed.shape != (n,) or fixed.dtype != bool:
+            raise ValueError(f"Scene: fixed must be (N,) = ({n},) bools; got shape {fixed.shape}, dtype {fixed.dtype}")
+        self.fixed = fixed
         mi = np.asarray(self.material_index)
         in_range = n == 0 or (mi.size == n and 0 <= mi.min() and mi.max() < len(self.materials))
         if mi.shape != (n,) or mi.dtype.kind not in "iu" or not in_range:
@@ -216,9 +223,12 @@ class Scene:
         self.materials.append(material)
         return len(self.materials) - 1
 
-    def add_spheres(self, positions, radii, material: Material, velocities=None, angular_velocities=None) -> range:
+    def add_spheres(self, positions, radii, material: Material, velocities=None, angular_velocities=None,
+                    fixed: bool = False) -> range:
         """Add N spheres: positions (N,3) [m], radii (N,) or scalar [m] > 0, velocities (N,3) [m/s],
-        angular_velocities (N,3) [rad/s]. Returns the range of the new sphere indices."""
+        angular_velocities (N,3) [rad/s]. ``fixed=True``: frozen spheres, which never move (at rest, whatever
+        velocities are given or set), take part in contacts as spheres of infinite mass and carry the
+        reactions (``Simulation.fixed_load``): a rough base. Returns the range of the new sphere indices."""
         p = ck.real_array("add_spheres: positions", positions)
         if p.shape == (3,):
             p = p[None, :]
@@ -231,6 +241,14 @@ class Scene:
             raise ValueError(f"add_spheres: radii[{bad[0]}]={r[bad[0]]} is out of range; allowed: > 0 m")
         v = _per_sphere("add_spheres: velocities", velocities, n, 3, 0.0)
         w = _per_sphere("add_spheres: angular_velocities", angular_velocities, n, 3, 0.0)
+        if np.ndim(fixed):  # one flag per sphere (a scene file's record)
+            frozen = np.asarray(fixed)
+            if frozen.shape != (n,) or not np.isin(frozen, (0, 1)).all():
+                raise ValueError(f"add_spheres: fixed must be True, False or ({n},) flags; got shape {frozen.shape}")
+            frozen = frozen.astype(bool)
+        else:
+            frozen = np.full(n, ck.flag("add_spheres: fixed", fixed))
+        v, w = np.where(frozen[:, None], 0.0, v), np.where(frozen[:, None], 0.0, w)
         mid = self.material_index_of(material)
         start = self.num_spheres
         self.positions = np.concatenate([self.positions, p])
@@ -238,6 +256,7 @@ class Scene:
         self.velocities = np.concatenate([self.velocities, v])
         self.angular_velocities = np.concatenate([self.angular_velocities, w])
         self.material_index = np.concatenate([self.material_index, np.full(n, mid, dtype=np.int32)])
+        self.fixed = np.concatenate([self.fixed, frozen])
         return range(start, start + n)
 
     def add_plane(self, point=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0), material: Material | None = None,
@@ -372,7 +391,8 @@ class Scene:
         return dataclasses.replace(self, positions=self.positions[order], radii=self.radii[order],
                                    velocities=self.velocities[order],
                                    angular_velocities=self.angular_velocities[order],
-                                   material_index=self.material_index[order], materials=list(self.materials),
+                                   material_index=self.material_index[order], fixed=self.fixed[order],
+                                   materials=list(self.materials),
                                    planes=list(self.planes), meshes=list(self.meshes),
                                    wall_refs=list(self.wall_refs), inlets=list(self.inlets),
                                    outlets=list(self.outlets))

@@ -25,8 +25,8 @@ The layout (every table optional except what a run needs; ``examples/scenes/`` h
     [materials.glass]                             # Material's fields, by name
     [[spheres]]                                   # in order: ids follow it
       material = "glass"
-      positions = [[x, y, z], ...]  radii = r | [r, ...]  velocities, angular_velocities
-      | file = "beads.npz" | "beads.csv"          # columns x y z radius [vx vy vz wx wy wz] [material]
+      positions = [[x, y, z], ...]  radii = r | [r, ...]  velocities, angular_velocities  fixed = true (frozen)
+      | file = "beads.npz" | "beads.csv"          # columns x y z radius [vx vy vz wx wy wz] [material] [fixed]
       | fill = {lower, upper, radii, count | packing_fraction, seed, velocity, max_tries}
     [[walls]]  type = "plane": point, normal  |  type = "mesh": file, scale, transform (4x4), prim_path
                name, material, surface_velocity, motion = {linear_velocity, angular_velocity, origin,
@@ -123,8 +123,8 @@ SHOT_KEYS = ("stage", "start_time_code", "up_axis", "meters_per_unit", "root", "
 SENSOR_KEYS = {"plane_flow": ("point", "normal", "name", "lower", "upper"), "box_contents": ("lower", "upper", "name")}
 RADII = {"uniform": ("lo", "hi"), "choice": ("values", "weights"), "normal": ("mean", "std", "lo", "hi"),
          "lognormal": ("median", "sigma", "lo", "hi")}
-CSV_COLUMNS = ("x", "y", "z", "radius", "vx", "vy", "vz", "wx", "wy", "wz", "material")
-SPHERE_ARRAYS = ("positions", "radii", "velocities", "angular_velocities", "material")
+CSV_COLUMNS = ("x", "y", "z", "radius", "vx", "vy", "vz", "wx", "wy", "wz", "material", "fixed")
+SPHERE_ARRAYS = ("positions", "radii", "velocities", "angular_velocities", "material", "fixed")
 MESH_ARRAYS = ("vertices", "triangles")
 
 
@@ -248,7 +248,7 @@ def _sphere_file(r: _Reader, where: str, p: Path) -> dict:
                 data = {k: z[k] for k in z.files}
         except Exception as e:  # noqa: BLE001 - truncated (BadZipFile), pickled object arrays, not an .npz
             r.fail(where, f"{p.name}: not a readable .npz of number arrays ({type(e).__name__}: {e})")
-        known = ("positions", "radii", "velocities", "angular_velocities", "material")
+        known = ("positions", "radii", "velocities", "angular_velocities", "material", "fixed")
         for k in data:
             if k not in known:
                 r.fail(where, f"{p.name}: unknown array {k!r}; allowed: {', '.join(known)}")
@@ -268,7 +268,7 @@ def _sphere_file(r: _Reader, where: str, p: Path) -> dict:
         for key, cols in (("velocities", ("vx", "vy", "vz")), ("angular_velocities", ("wx", "wy", "wz"))):
             if set(cols) <= set(names):
                 data[key] = np.c_[tuple(a[c] for c in cols)]
-        for key, col in (("radii", "radius"), ("material", "material")):
+        for key, col in (("radii", "radius"), ("material", "material"), ("fixed", "fixed")):
             if col in names:
                 data[key] = a[col]
         return data
@@ -288,12 +288,12 @@ def _add_spheres(r: _Reader, scene, where: str, d: dict, materials: dict):
                     required=("lower", "upper", "radii"))
         f = dict(f, radii=_radii(r, f"{where}.fill.radii", f["radii"]))
         return r.call(f"{where}.fill", scene.add_box_fill, material=_material(r, where, d["material"], materials), **f)
-    r.table(where, d, ("material", "positions", "radii", "velocities", "angular_velocities", link))
+    r.table(where, d, ("material", "positions", "radii", "velocities", "angular_velocities", "fixed", link))
     data = {}
     if link in d:
         data = (dict(_sphere_file(r, where, r.file(where, d["file"]))) if link == "file"
                 else r.group(where, d["arrays"], SPHERE_ARRAYS, ("positions", "radii")))
-    data.update({k: d[k] for k in ("positions", "radii", "velocities", "angular_velocities") if k in d})
+    data.update({k: d[k] for k in ("positions", "radii", "velocities", "angular_velocities", "fixed") if k in d})
     if "radii" not in data:
         r.fail(where, "radii missing: give radii = a radius or a list, or a radius column in the file")
     if np.shape(data["positions"])[:1] == (0,):  # a sidecar with no spheres (a record of a scene without)
@@ -564,6 +564,8 @@ def _scene_doc(scene: Scene, link) -> tuple[dict, dict]:
     groups["spheres"] = {"positions": scene.positions, "radii": scene.radii, "velocities": scene.velocities,
                          "angular_velocities": scene.angular_velocities,
                          "material": np.asarray(scene.material_index).astype(np.int64)}
+    if scene.fixed.any():  # (a scene without frozen spheres keeps the record it had)
+        groups["spheres"]["fixed"] = scene.fixed.astype(np.int64)
     doc["spheres"] = [dict((link("spheres"),))]
     if scene.domain is not None:
         doc["domain"] = {"lower": scene.domain[0], "upper": scene.domain[1]}

@@ -227,8 +227,18 @@ class Simulation:
     def get(self, name: str) -> np.ndarray:
         """A NumPy copy of a per-particle quantity, row k for ``ids()[k]``: positions [m], velocities
         [m/s], angular_velocities [rad/s], orientations (x, y, z, w), forces [N] and torques [N m] of the
-        last force pass, radii [m], material (index into ``scene.materials``)."""
+        last force pass, radii [m], material (index into ``scene.materials``), fixed (bool: frozen)."""
         return self.state.by_id(name, self.model, self.population.active)
+
+    def fixed_load(self) -> tuple[np.ndarray, np.ndarray]:
+        """(force [N], torque [N m] about the origin) of the last force pass on the frozen spheres
+        (``add_spheres(fixed=True)``), summed in float64: what the flow and the walls lean on a rough base
+        with (its own weight not included). Zeros where no sphere is frozen."""
+        fixed = self.get("fixed")
+        f = self.get("forces")[fixed].astype(np.float64)
+        x = self.get("positions")[fixed].astype(np.float64)
+        t = self.get("torques")[fixed].astype(np.float64) + np.cross(x, f)
+        return f.sum(0) if len(f) else np.zeros(3), t.sum(0) if len(t) else np.zeros(3)
 
     def set(self, name: str, values) -> None:
         """Write positions [m], velocities [m/s] or angular_velocities [rad/s] of every particle, rows in

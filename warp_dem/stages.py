@@ -29,7 +29,7 @@ class Stages:
         predicted = plan.integrator == "verlet_predicted"
         span = make_span(f.vec3)() if span is None else span  # empty: the plain kernels read none of it
         kick = make_integrate_kernel(f.scalar, f.rotation, predicted, model.leaving, f.meshes and f.moving_walls,
-                                     threaded=threaded)
+                                     threaded=threaded, frozen=f.frozen)
 
         def kick_drift(kick_dt, drift_dt):
             return launch_integrate(kick, model, contacts, walls, state, status, span, kick_dt, drift_dt,

@@ -13,7 +13,7 @@ from .scene import Scene
 
 #: what ``Simulation.set`` writes and ``Simulation.get`` reads
 SETTABLE = ("positions", "velocities", "angular_velocities")
-GETTABLE = SETTABLE + ("orientations", "forces", "torques", "radii", "material")
+GETTABLE = SETTABLE + ("orientations", "forces", "torques", "radii", "material", "fixed")
 
 
 class State:
@@ -102,6 +102,8 @@ class State:
             return model.radius_np[rows].copy()
         if name == "material":
             return model.material_np[rows].astype(np.int64)
+        if name == "fixed":
+            return model.fixed_np[rows].copy()
         return getattr(self, name).numpy()[rows]
 
     def set_by_id(self, name: str, values, active: int) -> np.ndarray:

@@ -70,6 +70,7 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
     react = make_reaction(vec3, threaded)
     friction, single = features.friction, features.single_material
     cohesive = bool(features.cohesion)
+    frozen = features.frozen
     contact_law = make_contact_law(scalar, friction, features.damping, features.tangential, features.cohesion)
     geometry = contact_geometry_struct(scalar, features.cohesion)
     rolling = bool(features.rolling)
@@ -83,6 +84,7 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
         # Model:
         particle_radius: wp.array(dtype=scalar),  # (N,) m
         particle_mass: wp.array(dtype=scalar),  # (N,) kg
+        particle_inv_mass: wp.array(dtype=scalar),  # (N,) 1/kg, 0 for a frozen sphere (read only with them)
         particle_material: wp.array(dtype=wp.int32),  # (N,)
         pair_constants: wp.array(dtype=pvec),  # (M*M,) PairConstants of each pair of materials
         num_materials: int,
@@ -174,6 +176,11 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
             g.v_damp = v_cd
             g.r_eff = ri * rj / (ri + rj)
             g.m_eff = mi * mj / (mi + mj)
+            if wp.static(frozen):  # a frozen sphere has infinite mass: m* is the other's (as LAMMPS' freeze group)
+                if particle_inv_mass[i] == zero:
+                    g.m_eff = mj
+                elif particle_inv_mass[j] == zero:
+                    g.m_eff = mi
             g.twist = zero
             if wp.static(cohesive):
                 # the intersection circle's area pi a^2, a^2 = delta (2S - delta)(2R_i - delta)(2R_j - delta)/(4 d^2)
@@ -222,7 +229,7 @@ def launch_pair_forces(kernel, model, plan, contacts, state, status, span) -> wp
     c, s = contacts, model.features.scalar
     return bind(kernel, model.particle_slots, model.device, dict(
         particle_radius=model.particle_radius, particle_mass=model.particle_mass,
-        particle_material=model.particle_material, pair_constants=model.pair_constants,
+        particle_inv_mass=model.particle_inv_mass, particle_material=model.particle_material, pair_constants=model.pair_constants,
         num_materials=model.num_materials,
         damping_reference_speed=s(plan.damping_reference_speed), dt=s(plan.dt), max_overlap=s(plan.max_overlap),
         positions=state.positions, velocities=state.velocities, angular_velocities=state.angular_velocities,
