@@ -202,3 +202,165 @@ def test_a_sticky_sphere_hangs_under_a_ceiling_a_dry_one_falls():
         z = float(sim.get("positions")[0, 2])
         assert (abs(z - (0.01 - 0.001)) < 1e-4) == stays, z
     assert math.isfinite(z)
+
+
+# --------------------------------------------------------------------------------------------------
+# JKR
+# --------------------------------------------------------------------------------------------------
+
+def _jkr(w=0.5, friction=0.5, restitution=0.5):
+    return wd.Material(2500.0, 5e6, 0.3, restitution, friction, cohesion=wd.JKR(w))
+
+
+def test_the_jkr_law_matches_a_float64_reference():
+    from warp_dem.validation.cohesion_cases import jkr_force_ref
+
+    s = wp.float64
+    vec3 = types(s).vec3
+    geometry, constants = contact_geometry_struct(s, "jkr"), pair_constants_struct(s, "jkr")
+    law = make_contact_law(s, True, "restitution", "incremental", "jkr")
+
+    @wp.kernel(module="unique")
+    def jkr_law(overlap: wp.array(dtype=s), w: wp.array(dtype=s), v_t: wp.array(dtype=vec3),
+                out_fn: wp.array(dtype=s), out_ft: wp.array(dtype=vec3)):
+        i = wp.tid()
+        g = geometry()
+        g.normal = vec3(s(0.0), s(0.0), s(1.0))
+        g.overlap = overlap[i]
+        g.v_contact = v_t[i]
+        g.v_damp = v_t[i]
+        g.r_eff = s(5e-4)
+        g.m_eff = s(1e-5)
+        c = constants()
+        c.youngs = s(2.7e6)
+        c.shear = s(1.1e6)
+        c.damping = s(0.0)
+        c.static_friction = s(0.4)
+        c.friction = s(0.4)
+        c.adhesion = w[i]
+        f_n, f_t, xi = law(g, c, vec3(s(0.0), s(0.0), s(0.0)), s(1.0), s(1e-6))
+        out_fn[i] = f_n
+        out_ft[i] = f_t
+
+    rng = np.random.default_rng(5)
+    count = 300
+    w = 10 ** rng.uniform(-2, 0, count)
+    d_c = cohesion.jkr_rupture(w, 2.7e6, 5e-4)
+    delta = d_c * rng.uniform(-20.0, 0.999, count)  # from just inside the rupture to deep compression
+    v_t = np.c_[rng.normal(scale=1e3, size=(count, 2)), np.zeros(count)]  # fast enough to slide
+    out = [wp.zeros(count, dtype=t, device=DEVICE) for t in (wp.float64, wp.vec3d)]
+    wp.launch(jkr_law, dim=count, inputs=[wp.array(a, dtype=t, device=DEVICE) for a, t in
+                                          ((delta, wp.float64), (w, wp.float64), (v_t, wp.vec3d))],
+              outputs=out, device=DEVICE)
+    f_n, f_t = (o.numpy() for o in out)
+    ref = np.array([jkr_force_ref(d, 2.7e6, 5e-4, x) for d, x in zip(delta, w)])
+    f_c = cohesion.jkr_pull_off(w, 5e-4)
+    assert (ref < 0).any() and (ref > 0).any()
+    assert np.abs(f_n - ref).max() < 1e-10 * f_c.max()
+    # fast tangential slip: the Coulomb limit rides on F + 2 F_c (Thornton & Yin)
+    assert np.allclose(np.linalg.norm(f_t, axis=1), 0.4 * np.abs(ref + 2 * f_c), rtol=1e-9)
+
+
+def test_a_jkr_pair_holds_apart_across_a_rebuild_a_reorder_and_a_checkpoint(tmp_path):
+    """Two spheres pressed together, then pulled 0.6 |delta_c| apart: still bonded (a force), and so after
+    the list is rebuilt, the storage reordered and a checkpoint read back; a fresh pair at that gap has none."""
+    r = 0.001
+    d_c = cohesion.jkr_rupture(0.5, 1 / (2 * 0.91 / 5e6), r / 2)
+
+    def pair(gap, fixed_first):
+        s = wd.Scene(gravity=(0.0, 0.0, 0.0))
+        s.add_spheres(np.array([[0.0, 0.0, 0.0]]), r, _jkr(restitution=1.0), fixed=fixed_first)
+        s.add_spheres(np.array([[2 * r + gap, 0.0, 0.0]]), r, _jkr(restitution=1.0))
+        return wd.Simulation(s, device=DEVICE, precision="float64", dt=1e-7)
+
+    sim = pair(-1e-7, True)  # touching: the bond forms
+    sim.set("positions", sim.get("positions") + np.array([[0, 0, 0], [1e-7 - 0.6 * d_c, 0, 0]]))
+    held = sim.get("forces")[1, 0]
+    assert held < 0  # pulled back by the held contact
+    assert pair(-0.6 * d_c, True).get("forces")[1, 0] == 0.0  # never touched: no bond
+    sim.resort()
+    sim.save(tmp_path / "c.npz")
+    back = wd.Simulation.load(tmp_path / "c.npz")
+    sim.step(200)
+    back.step(200)
+    assert np.array_equal(sim.get("positions"), back.get("positions"))
+    assert sim.get("forces")[1, 0] < 0 and np.array_equal(sim.get("forces"), back.get("forces"))
+
+
+def test_a_named_skin_too_small_for_jkr_is_refused_and_an_automatic_one_grows():
+    s = wd.Scene(gravity=(0.0, 0.0, 0.0))
+    s.add_spheres(np.array([[0.0, 0.0, 0.0], [0.0021, 0.0, 0.0]]), 0.001, _jkr(w=500.0))
+    need = 1.25 * -cohesion.jkr_rupture(500.0, 1 / (2 * 0.91 / 5e6), 0.0005)
+    assert need > 0.4 * 0.001  # (a strong adhesion, so that the automatic 0.4 R is too small)
+    assert wd.Simulation(s, device=DEVICE).options.skin == pytest.approx(need, rel=1e-12)
+    with pytest.raises(ValueError, match=r"skin=0.0001 is below what the held contacts need.*allowed: skin >="):
+        wd.Simulation(s, device=DEVICE, skin=1e-4)
+
+
+# --------------------------------------------------------------------------------------------------
+# Liquid bridges
+# --------------------------------------------------------------------------------------------------
+
+def test_a_bridge_is_checked_mixed_and_written():
+    with pytest.raises(ValueError, match=r"LiquidBridge: volume=0.0 is out of range; allowed: > 0 m\^3"):
+        wd.LiquidBridge(0.0, 0.07)
+    with pytest.raises(ValueError, match="LiquidBridge: contact_angle=2.0 is out of range"):
+        wd.LiquidBridge(1e-12, 0.07, 2.0)
+    with pytest.raises(ValueError, match="LiquidBridge: viscosity=-1"):
+        wd.LiquidBridge(1e-12, 0.07, viscosity=-1.0)
+    a = wd.Material(2500.0, 5e6, 0.3, 0.5, 0.5, cohesion=wd.LiquidBridge(1e-12, 0.072, 0.2, 1e-3))
+    b = wd.Material(2500.0, 5e6, 0.3, 0.5, 0.5, cohesion=wd.LiquidBridge(3e-12, 0.018, 0.4, 3e-3))
+    p = pair_parameters(a, b)
+    assert p.cohesion == "bridge" and p.adhesion == pytest.approx(0.036, rel=1e-14)
+    assert (p.bridge_volume, p.bridge_contact_angle, p.bridge_viscosity) == pytest.approx((2e-12, 0.3, 2e-3))
+    with pytest.raises(ValueError, match="allowed: one model for both"):
+        pair_parameters(a, _sticky())
+    assert cohesion.from_table("m", cohesion.to_table(a.cohesion)) == a.cohesion
+    assert cohesion.from_table("m", {"model": "bridge", "volume": 1e-12, "surface_tension": 0.07}) == \
+        wd.LiquidBridge(1e-12, 0.07)
+
+
+def test_a_wet_bed_resumes_bit_for_bit_with_its_bridges(tmp_path):
+    wet = wd.Material(2500.0, 5e6, 0.3, 0.5, 0.4, cohesion=wd.LiquidBridge(1e-13, 0.072, 0.0, 1e-3))
+    s = wd.Scene(gravity=(0.0, 0.0, -9.81))
+    s.add_plane((0, 0, 0), (0, 0, 1))
+    s.add_box_fill((-0.004, -0.004, 0.0), (0.004, 0.004, 0.012), wet, radii=0.0008, count=60, seed=2)
+    sim = wd.Simulation(s, device=DEVICE)
+    sim.step(2000)
+    bonds = sim.contacts.contact_bond.numpy()
+    assert (bonds != 0).sum() > 0  # bridges formed
+    sim.save(tmp_path / "c.npz")
+    back = wd.Simulation.load(tmp_path / "c.npz")
+    sim.step(1000)
+    back.step(1000)
+    for key in ("positions", "velocities", "angular_velocities"):
+        assert np.array_equal(sim.get(key), back.get(key)), key
+
+
+@pytest.mark.parametrize("wall", ["plane", "mesh"])
+@pytest.mark.parametrize("kind", ["jkr", "bridge"])
+def test_a_held_wall_contact_lets_go_at_its_rupture(kind, wall):
+    """A sphere set on a plane or a triangulated floor and drawn off at a constant speed stays held until
+    JKR's delta_c (R* = R, E* of a rigid wall) or the bridge's S_c (R = 2 R), within one step."""
+    from warp_dem.scenes.equipment import grid_floor
+
+    r = 2.0**-10
+    model = wd.JKR(0.5) if kind == "jkr" else wd.LiquidBridge(4e-3 * r**3, 0.072, 0.2)
+    s = wd.Scene(gravity=(0.0, 0.0, 0.0))
+    if wall == "plane":
+        s.add_plane((0, 0, 0), (0, 0, 1))
+    else:
+        s.add_mesh(*grid_floor())
+    s.add_spheres(np.array([[0.0013, -0.0021, r - 1e-7]]), r, wd.Material(2500.0, 5e6, 0.3, 1.0, 0.0, cohesion=model))
+    sim = wd.Simulation(s, device=DEVICE, precision="float64", dt=1e-7)
+    limit = (-cohesion.jkr_rupture(0.5, 5e6 / 0.91, r) if kind == "jkr"
+             else cohesion.bridge_rupture(4e-3 * r**3, 0.2, 2 * r))
+    speed = 0.02 if kind == "jkr" else 0.5
+    gap = None
+    for _ in range(int(2 * limit / (speed * 1e-7))):
+        sim.set("velocities", np.array([[0.0, 0.0, speed]]))
+        sim.step(1)
+        if sim.get("forces")[0, 2] == 0.0:
+            break
+        gap = float(sim.get("positions")[0, 2]) - r
+    assert gap is not None and abs(gap - limit) <= 1.5 * speed * 1e-7, (gap, limit)

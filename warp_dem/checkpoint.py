@@ -45,6 +45,8 @@ VERSION = 8  # 8: the frozen spheres, the cohesion model among the features; 7: 
 # (wall_key, wall_history, wall_rolling), a wall-contact overflow slot in the status word
 #: per-particle state arrays, saved by id; the predicted velocities exist only with "verlet_predicted"
 _STATE = ("positions", "velocities", "angular_velocities", "orientations", "forces", "torques")
+#: what a listed pair carries in its slot (contacts.Contacts.pair_arrays), saved where the scene uses it
+PAIR_ARRAYS = ("contact_history", "contact_rolling", "contact_bond")
 _PREDICTED = ("velocities_predicted", "angular_velocities_predicted")
 #: what ``internals`` must hold (Simulation.save writes them, Simulation.load reads them)
 INTERNALS = ("energy", "sorted_at", "peak_overlap", "identity", "given_options", "timeline")
@@ -209,10 +211,10 @@ def record(scene, options, model, state, contacts, walls, status, population, ke
     listed, owner_slot, partner_slot = c.listed()
     data.update(pair_owner=slot_id[owner_slot], pair_partner=slot_id[partner_slot],
                 pair_slot=np.tile(np.arange(k), (n, 1))[listed], neighbor_count=by_id(c.neighbor_count.numpy()))
-    for name in ("contact_history", "contact_rolling"):
+    for name in PAIR_ARRAYS:
         x = getattr(c, name).numpy()
         if len(x) == n * k:
-            data[name] = x.reshape(n, k, 3)[listed]
+            data[name] = x.reshape(n, k, -1)[listed]
     # every per-particle wall array (springs keyed by surface, mesh candidates), by id
     for name, width in _wall_arrays(m, c):
         data[name] = by_id(getattr(c, name).numpy().reshape(n, -1))
@@ -399,9 +401,10 @@ def put(saved: Saved, model, state, contacts, walls, status, population) -> None
         raise ValueError(f"load: path={where!r}: its listed pairs (pair_owner, pair_partner, pair_slot) do not fit "
                          f"its particles and {k} neighbour slots: a damaged or edited checkpoint")
     springs = {}
-    for name in ("contact_history", "contact_rolling"):
+    for name in PAIR_ARRAYS:
         if len(getattr(c, name)) == n * k:
-            springs[name] = _need(z, name, (p, 3), where)
+            width = 1 if getattr(c, name).dtype in (wp.float32, wp.float64) else 3
+            springs[name] = _need(z, name, (p, width), where)
     loads = [_need(z, name, (len(walls.force), 3), where) for name in ("wall_force", "wall_torque")]
     status_np = _need(z, "status", (dg.SIZE,), where).astype(np.int32)
     # every array is there and fits: write them
@@ -417,9 +420,9 @@ def put(saved: Saved, model, state, contacts, walls, status, population) -> None
     c.neighbor_partner.assign(partners)
     for name, values in springs.items():
         target = getattr(c, name)
-        full = np.zeros((n * k, 3), dtype=target.numpy().dtype)
+        full = np.zeros((n * k, values.shape[1]), dtype=target.numpy().dtype)
         full[flat] = values
-        target.assign(full)
+        target.assign(full.reshape(target.numpy().shape))
     walls.restore(meta["walls"]["state"])
     walls.force.assign(loads[0])
     walls.torque.assign(loads[1])

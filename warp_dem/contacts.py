@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import warp as wp
 
+from .cohesion import HELD
 from .precision import types
 
 from . import diagnostics as dg
@@ -120,9 +121,11 @@ def _cell_index(x: Any, inv: Any, dim_x: int, dim_y: int, dim_z: int):
 
 
 @functools.cache
-def make_build_kernel(scalar, history: bool = True, rolling_history: bool = False, threaded: bool = False):
+def make_build_kernel(scalar, history: bool = True, rolling_history: bool = False, threaded: bool = False,
+                      held: bool = False):
     """The list build over every slot at the current positions (on one thread slot 0 also clears the
-    rebuild flag and counts the build); ``threaded``: over the span's build range of slots, on one of
+    rebuild flag and counts the build); ``held``: the pairs carry a bond flag (JKR: a contact held apart),
+    moved with them; ``threaded``: over the span's build range of slots, on one of
     several CPU threads (threads.py), each clearing its own status word's rebuild flag (every thread has read
     them all before) and thread 0 counting the build."""
     vec3 = types(scalar).vec3
@@ -153,6 +156,7 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
         neighbor_partner: wp.array(dtype=wp.int32),  # (N*K,)
         contact_history: wp.array(dtype=vec3),  # (N*K,) m, tangential springs
         contact_rolling: wp.array(dtype=vec3),  # (N*K,) N m, rolling springs (length 1 when unused)
+        contact_bond: wp.array(dtype=scalar),  # (N*K,) non-zero while a held contact holds (length 1 when unused)
         # Out:
         position_at_build: wp.array(dtype=vec3),  # (N,) m
         status: wp.array(dtype=wp.int32),  # (SIZE,) in/out: [REBUILD] cleared, builds counted, faults raised
@@ -189,6 +193,8 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
                     contact_history[base + kept] = contact_history[base + k]
                 if wp.static(rolling_history):
                     contact_rolling[base + kept] = contact_rolling[base + k]
+                if wp.static(held):
+                    contact_bond[base + kept] = contact_bond[base + k]
                 kept += 1
         n = kept
         zero = vec3(scalar(0.0), scalar(0.0), scalar(0.0))
@@ -229,6 +235,8 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
                                             contact_history[base + n] = zero
                                         if wp.static(rolling_history):
                                             contact_rolling[base + n] = zero
+                                        if wp.static(held):
+                                            contact_bond[base + n] = scalar(0.0)
                                     n += 1
         neighbor_count[i] = n
         position_at_build[i] = x
@@ -278,7 +286,7 @@ def launch_list_build(kernel, model, contacts, state, status, span) -> wp.Launch
         cell_width_inv=c.cell_width_inv, dim_x=c.dim_x, dim_y=c.dim_y, dim_z=c.dim_z,
         positions=state.positions, velocities=state.velocities,
         neighbor_count=c.neighbor_count, neighbor_partner=c.neighbor_partner,
-        contact_history=c.contact_history, contact_rolling=c.contact_rolling,
+        contact_history=c.contact_history, contact_rolling=c.contact_rolling, contact_bond=c.contact_bond,
         position_at_build=c.position_at_build, status=status, span=span))
 
 
@@ -334,6 +342,8 @@ class Contacts:
         self.contact_history = wp.zeros(nh, dtype=f.vec3, device=dev)  # (N*K,) m, tangential spring
         nr = n * k if f.rolling_history else 1
         self.contact_rolling = wp.zeros(nr, dtype=f.vec3, device=dev)  # (N*K,) N m, rolling spring (epsd2)
+        nb = n * k if f.cohesion in HELD else 1
+        self.contact_bond = wp.zeros(nb, dtype=f.scalar, device=dev)  # (N*K,) non-zero: a contact held (JKR)
         self.position_at_build = wp.zeros(n, dtype=f.vec3, device=dev)  # (N,) m
         # walls (planes and meshes): K_W contact records per sphere, written each step by the producers of
         # physics/wall_contacts.py, and the contact history in K_W slots keyed by 1 + surface key (0: empty)
@@ -344,7 +354,7 @@ class Contacts:
         self.record_key = wp.zeros(nw, dtype=wp.int32, device=dev)  # (N*K_W,) surface: plane index, or P + group
         self.record_normal = wp.zeros(nw, dtype=f.vec3, device=dev)  # (N*K_W,) unit, from the wall into the sphere
         self.record_overlap = wp.zeros(nw, dtype=f.scalar, device=dev)  # (N*K_W,) m
-        hist = f.friction or f.rolling_history
+        hist = f.friction or f.rolling_history or f.cohesion in HELD  # (held: a wall contact's key is its bond)
         self.wall_slot_mask = wp.zeros(n if kw and hist else 1, dtype=wp.int32, device=dev)  # (N,) bit s: slot s in use
         self.wall_key = wp.zeros(nw if hist else 1, dtype=wp.int32, device=dev)  # (N*K_W,) 1 + surface key
         self.wall_history = wp.zeros(nw if f.friction else 1, dtype=f.vec3, device=dev)  # (N*K_W,) m
@@ -383,6 +393,11 @@ class Contacts:
         mask = np.arange(k)[None, :] < np.minimum(self.neighbor_count.numpy(), k)[:, None]
         owner = np.repeat(np.arange(n), k).reshape(n, k)[mask]
         return mask, owner, self.neighbor_partner.numpy().reshape(n, k)[mask]
+
+    def pair_arrays(self) -> tuple:
+        """What each listed pair carries in its slot: the tangential and rolling springs and the bond flag
+        (each of length 1 where the scene does not use it)."""
+        return self.contact_history, self.contact_rolling, self.contact_bond
 
     def parking_point(self) -> np.ndarray:
         """Where inactive slots are kept [m]: the centre of the grid's last hash cell, so that the grid's
@@ -439,7 +454,7 @@ class Contacts:
         partners[flat] = partner[fits]
         self.neighbor_partner.assign(partners)
         self.neighbor_count.assign(np.minimum(new_count, k).astype(np.int32))
-        for springs in (self.contact_history, self.contact_rolling):
+        for springs in self.pair_arrays():
             if len(springs) == n * k:
                 old = springs.numpy().reshape(n, k, -1)[listed]
                 new = np.zeros((n * k, old.shape[1]), dtype=old.dtype)
@@ -494,7 +509,7 @@ class Contacts:
 
     def memory_bytes(self) -> int:
         arrays = [self.neighbor_count, self.neighbor_partner, self.contact_history, self.position_at_build,
-                  self.contact_rolling, self.cell_position, self.cell_particle, self.cell_first,
+                  self.contact_rolling, self.contact_bond, self.cell_position, self.cell_particle, self.cell_first,
                   self.candidate_count, self.candidate_triangle, self.position_in_mesh, self.record_count,
                   self.record_wall, self.record_key, self.record_normal, self.record_overlap, self.wall_slot_mask,
                   self.wall_key, self.wall_history, self.wall_rolling]

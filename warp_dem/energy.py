@@ -103,9 +103,8 @@ class EnergyBudget:
         sticky = [c for row in m.pairs + m.wall_pairs for c in row if c.cohesion]
         if not kind or not sticky or not a:
             return 0.0
-        youngs = min(c.youngs for c in sticky)
-        strength = max(c.adhesion for c in sticky)
-        wells = well_depth(kind, strength, youngs, m.radius_np[:a].astype(np.float64))
+        r = m.radius_np[:a].astype(np.float64)
+        wells = np.max([well_depth(kind, c.adhesion, c.youngs, r, c) for c in sticky], axis=0)
         return float(np.sum(wells) * (6 + min(m.num_walls, 3)))
 
     def restart(self) -> None:

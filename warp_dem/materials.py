@@ -89,8 +89,11 @@ class PairParameters:
     static_friction: float
     friction: float
     rolling_friction: float
-    cohesion: str = ""  # the pair's cohesion model ("" none, "sjkr"; cohesion.py)
-    adhesion: float = 0.0  # its strength: k [J/m^3] of "sjkr"
+    cohesion: str = ""  # the pair's cohesion model ("" none, "sjkr", "jkr", "bridge"; cohesion.py)
+    adhesion: float = 0.0  # its strength: k [J/m^3] of "sjkr", w [J/m^2] of "jkr", gamma [N/m] of "bridge"
+    bridge_volume: float = 0.0  # a liquid bridge's V [m^3]
+    bridge_contact_angle: float = 0.0  # theta [rad]
+    bridge_viscosity: float = 0.0  # mu [Pa s]
 
 
 def _inv_term(m: Material | None, shear: bool) -> float:
@@ -129,5 +132,5 @@ def pair_parameters(a: Material, b: Material | None, damping: str = "restitution
         static_friction=min(a.mu_s, other.mu_s),
         friction=min(a.friction, other.friction),
         rolling_friction=min(a.rolling_friction, other.rolling_friction),
-        **dict(zip(("cohesion", "adhesion"), coh.pair_cohesion(a.cohesion, other.cohesion))),
+        **coh.pair_cohesion(a.cohesion, other.cohesion),
     )

@@ -11,6 +11,7 @@ import warp as wp
 
 from .precision import types
 
+from .cohesion import HELD, reach
 from .geometry import SampledMotion
 from .materials import pair_parameters
 from .scene import Scene
@@ -191,6 +192,9 @@ class Model:
         # host pair parameters (materials.PairParameters), and the features they and the scene decide
         self.pairs, self.wall_pairs = host.pairs, host.wall_pairs
         self.features = features
+        # how far apart [m] a held wall contact (JKR, a liquid bridge) can be: the farthest rupture, R* = R
+        self.wall_hold = max((reach(c, float(radius_range[1])) for row in host.wall_pairs for c in row
+                              if c.cohesion in HELD), default=0.0)
         scalar = features.scalar
         np_scalar = types(scalar).numpy
         self.device = device

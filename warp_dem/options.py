@@ -25,6 +25,7 @@ import warp as wp
 from . import validate as ck
 from .geometry import most_triangles_within
 from .inlets import with_inlet_spheres
+from .cohesion import HELD, reach
 from .model import Features, HostPairs, check_precision, host_pair_parameters, scene_features, scene_radius_range
 from .precision import types
 from .scene import Scene
@@ -381,6 +382,23 @@ def _kept(restore, name: str):
     return restore.get(name) if isinstance(restore, Mapping) else getattr(restore, name, None)
 
 
+def held_skin(skin: float, automatic: bool, host, features, r_max: float) -> float:
+    """The skin where contacts hold apart (JKR): the list must keep a held pair until it ruptures, so the
+    skin is at least 1.25 x the farthest rupture (cohesion.reach, R* = r_max / 2 between spheres, r_max on a
+    wall: JKR's |delta_c|, a liquid bridge's S_c): an automatic skin grows to it, a named one below it is
+    refused."""
+    if features.cohesion not in HELD:
+        return skin
+    need = 1.25 * max([reach(c, 0.5 * r_max) for row in host.pairs for c in row if c.cohesion]
+                      + [reach(c, r_max) for row in host.wall_pairs for c in row if c.cohesion], default=0.0)
+    if skin >= need:
+        return skin
+    if automatic:
+        return need
+    raise ValueError(f"skin={skin!r} is below what the held contacts need: a {features.cohesion} pair holds until it is "
+                     f"{need / 1.25:.3g} m apart; allowed: skin >= {need:.3g} m (1.25 x that), or None")
+
+
 def stand_in(scene: Scene, radius: float) -> Scene:
     """``scene`` with one sphere of ``radius`` at rest at the origin in place of its spheres: what the
     options of a resumed run whose spheres have all left (and none comes) are resolved against (the
@@ -413,6 +431,7 @@ def resolve(scene: Scene, options: Options | None = None, *, restore=None, **key
     check_precision(design, precision, host)  # before the sort's kernel runs
     features = scene_features(scene, host, precision, o.damping, o.rolling, o.specialize, o.wall_loads,
                               o.tangential)
+    skin = held_skin(skin, o.skin is None, host, features, r_max)
     radius_min, radius_max = (scene_radius_range(scene) if kept is None else (float(kept[0]), float(kept[1])))
     np_s = types(precision).numpy
     auto_dt, rayleigh = automatic_dt(host, design)

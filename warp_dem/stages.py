@@ -10,6 +10,7 @@ One ``Stages`` serves one thread: the plain kernels over every slot (one CPU thr
 
 from __future__ import annotations
 
+from .cohesion import HELD
 from .contacts import launch_cell_sort, launch_list_build, make_build_kernel, make_cell_kernel
 from .integrate import launch_integrate, make_integrate_kernel
 from .physics.forces import launch_pair_forces, make_force_kernel
@@ -48,7 +49,8 @@ class Stages:
         self.poses = launch_wall_poses(make_pose_kernel(f.scalar), model, walls, status) if f.moving_walls else None
         self.cell_sort = launch_cell_sort(make_cell_kernel(f.scalar, threaded=threaded), model, contacts, state,
                                           status, span)
-        self.lists = [launch_list_build(make_build_kernel(f.scalar, f.friction, f.rolling_history, threaded=threaded),
+        self.lists = [launch_list_build(make_build_kernel(f.scalar, f.friction, f.rolling_history, threaded=threaded,
+                                                        held=f.cohesion in HELD),
                                         model, contacts, state, status, span)]
         if f.meshes:  # the mesh broad phase, at each list build
             self.lists.append(launch_mesh_candidates(make_candidates_kernel(f.scalar, f.moving_walls,

@@ -33,6 +33,22 @@ def _pair_constants_struct(scalar, cohesion):
 
         return PairConstants
 
+    if cohesion == "bridge":
+        @wp.struct
+        class BridgePairConstants:
+            youngs: scalar
+            shear: scalar
+            damping: scalar
+            static_friction: scalar
+            friction: scalar
+            rolling_friction: scalar
+            adhesion: scalar  # the liquid's surface tension gamma [N/m]; 0 for a dry pair
+            bridge_volume: scalar  # V [m^3]
+            bridge_contact_angle: scalar  # theta [rad]
+            bridge_viscosity: scalar  # mu [Pa s]
+
+        return BridgePairConstants
+
     @wp.struct
     class CohesivePairConstants:
         youngs: scalar
@@ -41,7 +57,7 @@ def _pair_constants_struct(scalar, cohesion):
         static_friction: scalar
         friction: scalar
         rolling_friction: scalar
-        adhesion: scalar  # the cohesion's strength: k [J/m^3] of SJKR; 0 for a dry pair
+        adhesion: scalar  # the cohesion's strength: k [J/m^3] of SJKR, w [J/m^2] of JKR; 0 for a dry pair
 
     return CohesivePairConstants
 
@@ -57,6 +73,10 @@ def pair_constants_array(rows, scalar, device, cohesion: str = "") -> wp.array:
         s.rolling_friction = scalar(c.rolling_friction)
         if cohesion:
             s.adhesion = scalar(c.adhesion)
+        if cohesion == "bridge":
+            s.bridge_volume = scalar(c.bridge_volume if c.cohesion else 1.0)  # (a dry pair: any volume > 0)
+            s.bridge_contact_angle = scalar(c.bridge_contact_angle)
+            s.bridge_viscosity = scalar(c.bridge_viscosity)
         items.append(s)
     return wp.array(items, dtype=struct, device=device)
 

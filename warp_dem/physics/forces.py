@@ -12,9 +12,10 @@ import functools
 import warp as wp
 
 from .. import diagnostics as dg
+from ..cohesion import HELD
 from ..model import Features
 from .constants import contact_geometry_struct
-from .hertz_mindlin import make_contact_law
+from .hertz_mindlin import make_contact_law, make_release
 from .rolling import make_rolling_law
 from ..span import bind, make_guard, make_span, outside
 
@@ -69,7 +70,9 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
     Span = make_span(vec3)
     react = make_reaction(vec3, threaded)
     friction, single = features.friction, features.single_material
-    cohesive = bool(features.cohesion)
+    cohesive, sjkr = bool(features.cohesion), features.cohesion == "sjkr"
+    held = features.cohesion in HELD  # a contact holds apart until it ruptures (JKR): a bond flag per slot
+    release = make_release(scalar, features.cohesion or "jkr")
     frozen = features.frozen
     contact_law = make_contact_law(scalar, friction, features.damping, features.tangential, features.cohesion)
     geometry = contact_geometry_struct(scalar, features.cohesion)
@@ -104,6 +107,7 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
         neighbor_slots: int,  # K
         contact_history: wp.array(dtype=vec3),  # (N*K,) m, updated in place
         contact_rolling: wp.array(dtype=vec3),  # (N*K,) N m, rolling springs (length 1 when unused)
+        contact_bond: wp.array(dtype=scalar),  # (N*K,) non-zero while a held contact holds (length 1 when unused)
         # Out:
         forces: wp.array(dtype=vec3),  # (N,) N, accumulated
         torques: wp.array(dtype=vec3),  # (N,) N m, accumulated
@@ -132,7 +136,17 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
             rj = particle_radius[j]
             reach = ri + rj
             dist_sq = wp.length_sq(d)
-            if dist_sq >= reach * reach or dist_sq <= zero:
+            hold = bool(False)
+            if wp.static(held):  # apart but bonded: held until the rupture overlap (cohesion.py)
+                if dist_sq >= reach * reach and dist_sq > zero and contact_bond[base + k] != zero:
+                    cb = pair_constants[0]
+                    if wp.static(not single):
+                        cb = pair_constants[row + particle_material[j]]
+                    if reach - wp.sqrt(dist_sq) > release(ri * rj / (ri + rj), cb):
+                        hold = True
+                    else:
+                        contact_bond[base + k] = zero
+            if (dist_sq >= reach * reach and not hold) or dist_sq <= zero:
                 # not touching: the contact's history ends (written only if there is one, to save stores).
                 # Coincident centres (no normal to push along) are rejected when the simulation is built;
                 # later, a pair can only get there through a deep overlap or a tunnelling step, both stops
@@ -143,6 +157,8 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
                     if wp.length_sq(contact_rolling[base + k]) > zero:
                         contact_rolling[base + k] = xi_zero
                 continue
+            if wp.static(held):
+                contact_bond[base + k] = scalar(1.0)
             dist = wp.sqrt(dist_sq)
             overlap = reach - dist
             n = d / dist
@@ -182,7 +198,7 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
                 elif particle_inv_mass[j] == zero:
                     g.m_eff = mi
             g.twist = zero
-            if wp.static(cohesive):
+            if wp.static(sjkr):
                 # the intersection circle's area pi a^2, a^2 = delta (2S - delta)(2R_i - delta)(2R_j - delta)/(4 d^2)
                 # (LIGGGHTS cohesion_model_sjkr.h, factored so that it keeps its digits at small overlaps)
                 g.area = (scalar(wp.pi) * overlap * (scalar(2.0) * reach - overlap) * (scalar(2.0) * ri - overlap)
@@ -236,5 +252,5 @@ def launch_pair_forces(kernel, model, plan, contacts, state, status, span) -> wp
         velocities_predicted=state.velocities_predicted,
         angular_velocities_predicted=state.angular_velocities_predicted,
         neighbor_count=c.neighbor_count, neighbor_partner=c.neighbor_partner, neighbor_slots=c.neighbor_slots,
-        contact_history=c.contact_history, contact_rolling=c.contact_rolling,
+        contact_history=c.contact_history, contact_rolling=c.contact_rolling, contact_bond=c.contact_bond,
         forces=state.forces, torques=state.torques, status=status, span=span))

@@ -41,28 +41,120 @@ Coulomb: stick while |F_t| <= mu_s F_n; otherwise slide with |F_t| = mu_k F_n al
 
 
 import functools
+import math
 
 import warp as wp
 
 from ..precision import types
+
+# float64 constants of the JKR law
+PI, TWO_PI, THREE_PI, SIX_PI, EIGHT_PI, THIRD = math.pi, 2.0 * math.pi, 3.0 * math.pi, 6.0 * math.pi, 8.0 * math.pi, 1.0 / 3.0
 
 #: the forms of the tangential spring (see the module docstring)
 TANGENTIAL = ("incremental", "total")
 
 
 @functools.cache
+def make_jkr_radius(scalar=wp.float32):
+    """Return ``jkr_radius(overlap, r_eff, youngs, adhesion) -> a``: the JKR contact radius [m] of an
+    overlap delta (> delta_c, may be negative), the stable root of delta = a^2/R* - sqrt(2 pi w a / E*)
+    (warp_dem/cohesion.py). In x = sqrt(a) it is the quartic x^4 - c R* x - R* delta = 0, c = sqrt(2 pi w /
+    E*), convex for x > 0: Newton from x0 = (c R*)^(1/3) + (R* |delta|)^(1/4), which lies right of the root
+    ((p + q)^3 - p^3 >= q^3 makes f(x0) >= 0), falls to it without overshoot; it stops once a step no longer
+    lowers x (round-off), at most 60 steps (near delta_c, a double root, it converges linearly)."""
+
+    @wp.func
+    def jkr_radius(overlap: scalar, r_eff: scalar, youngs: scalar, adhesion: scalar):
+        c = wp.sqrt(scalar(TWO_PI) * adhesion / youngs)
+        cr = c * r_eff
+        x = wp.pow(cr, scalar(THIRD)) + wp.pow(r_eff * wp.abs(overlap), scalar(0.25))
+        for _ in range(60):
+            x2 = x * x
+            slope = scalar(4.0) * x2 * x - cr
+            if slope <= scalar(0.0):
+                break
+            step = (x2 * x2 - cr * x - r_eff * overlap) / slope
+            if step <= scalar(0.0):
+                break
+            x = x - step
+        return x * x
+
+    return jkr_radius
+
+
+@functools.cache
+def make_jkr_rupture(scalar=wp.float32):
+    """Return ``jkr_rupture(r_eff, youngs, adhesion) -> delta_c``: the JKR rupture overlap [m], -3/4 (pi^2 w^2
+    R* / E*^2)^(1/3) (cohesion.py), where a held contact lets go."""
+
+    @wp.func
+    def jkr_rupture(r_eff: scalar, youngs: scalar, adhesion: scalar):
+        u = scalar(PI) * adhesion / youngs
+        return scalar(-0.75) * wp.pow(u * u * r_eff, scalar(THIRD))
+
+    return jkr_rupture
+
+
+@functools.cache
+def make_bridge_pull(scalar=wp.float32):
+    """Return ``bridge_pull(overlap, r_eff, v_n, gamma, volume, theta, mu) -> F`` [N]: a liquid bridge's
+    capillary force (Willett et al. 2000, cohesion.py), 2 pi R gamma cos(theta) / (1 + 2.1 S+ + 10 S+^2),
+    S+ = (S/2) sqrt(R/V), S = max(-overlap, 0), R = 2 R*, less its lubrication force 6 pi mu R*^2 v_n /
+    max(S, 1e-3 R*) (v_n > 0 closing)."""
+
+    @wp.func
+    def bridge_pull(overlap: scalar, r_eff: scalar, v_n: scalar, gamma: scalar, volume: scalar, theta: scalar,
+                    mu: scalar):
+        radius = scalar(2.0) * r_eff
+        gap = wp.max(-overlap, scalar(0.0))
+        s_plus = scalar(0.5) * gap * wp.sqrt(radius / volume)
+        f = (scalar(TWO_PI) * radius * gamma * wp.cos(theta)
+             / (scalar(1.0) + scalar(2.1) * s_plus + scalar(10.0) * s_plus * s_plus))
+        return f - scalar(SIX_PI) * mu * r_eff * r_eff * v_n / wp.max(gap, scalar(1.0e-3) * r_eff)
+
+    return bridge_pull
+
+
+@functools.cache
+def make_release(scalar=wp.float32, cohesion: str = "jkr"):
+    """Return ``release(r_eff, c) -> overlap`` [m] (< 0): where a held contact of pair constants ``c`` lets
+    go, JKR's delta_c or minus a bridge's rupture distance S_c = (1 + theta/2)(V*^(1/3) + 0.1 V*^(2/3)) R,
+    V* = V/R^3, R = 2 R* (cohesion.py)."""
+    from .constants import pair_constants_struct
+
+    constants = pair_constants_struct(scalar, cohesion)
+    jkr_rupture = make_jkr_rupture(scalar)
+    bridge = cohesion == "bridge"
+
+    @wp.func
+    def release(r_eff: scalar, c: constants):
+        if wp.static(bridge):
+            radius = scalar(2.0) * r_eff
+            v = wp.pow(c.bridge_volume / (radius * radius * radius), scalar(THIRD))
+            return -(scalar(1.0) + scalar(0.5) * c.bridge_contact_angle) * (v + scalar(0.1) * v * v) * radius
+        return jkr_rupture(r_eff, c.youngs, c.adhesion)
+
+    return release
+
+
+@functools.cache
 def _make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "restitution",
-                   tangential: str = "incremental", cohesive: bool = False):
+                   tangential: str = "incremental", cohesion: str = ""):
     """Return ``pair_law(normal, overlap, v_contact, v_damp, twist, xi, r_eff, m_eff, youngs, shear, damping,
-    mu_s, mu_k, v_ref, dt, pull) -> (f_n, f_t, xi_new)`` for ``scalar`` (wp.float32 or wp.float64), the body of
-    ``make_contact_law`` (which every force pass calls; tests and validation call that one too).
+    mu_s, mu_k, v_ref, dt, adhesion, pull) -> (f_n, f_t, xi_new)`` for ``scalar`` (wp.float32 or
+    wp.float64), the body of ``make_contact_law`` (which every force pass calls; tests and validation call
+    that one too).
 
     ``friction=False`` compiles the frictionless law (f_t = 0, no history); ``damping`` selects the form;
     ``tangential`` the spring's form, "incremental" or "total" (see the module docstring). ``v_damp`` is
     the contact velocity the dashpots see (e.g. a predicted full-step velocity), while the spring
     integrates ``v_contact`` (the half-step velocity, the exact mid-step displacement rate); ``twist``
-    [rad] is the pair's rotation about n over this step. ``cohesive``: the normal force less ``pull`` [N]
-    (SJKR's k A), the Coulomb limit on the net force's size; otherwise ``pull`` is not read.
+    [rad] is the pair's rotation about n over this step. ``cohesion`` "sjkr" and "bridge": the normal
+    force less ``pull`` [N] (SJKR's k A; a bridge's capillary force less its lubrication force), the Coulomb
+    limit on the net force's size; a bridge's ``overlap`` may be negative (apart, down to -S_c: the pull
+    alone, no tangential force, the spring cleared); "jkr": JKR's normal force of work of adhesion w =
+    ``adhesion`` (cohesion.py; ``overlap`` may then be negative, down to delta_c), the Coulomb limit mu |F +
+    2 F_c|; "": ``adhesion`` and ``pull`` are not read.
     """
     vec3 = types(scalar).vec3
     viscous = damping == "viscous"
@@ -71,11 +163,13 @@ def _make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "res
     if tangential not in TANGENTIAL:
         raise ValueError(f"tangential={tangential!r}; allowed: {', '.join(map(repr, TANGENTIAL))}")
     incremental = tangential == "incremental"
+    pulled, jkr, apart = cohesion in ("sjkr", "bridge"), cohesion == "jkr", cohesion == "bridge"
+    jkr_radius = make_jkr_radius(scalar)
 
     @wp.func
     def pair_law_split(
         normal: vec3,  # unit, from i to j
-        overlap: scalar,  # delta > 0 [m]
+        overlap: scalar,  # delta > 0 [m] (JKR: > delta_c)
         v_contact: vec3,  # contact-point velocity of i relative to j [m/s]
         v_damp: vec3,  # the same, as seen by the dashpots [m/s]
         twist: scalar,  # the pair's rotation about n over the step [rad]
@@ -89,12 +183,24 @@ def _make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "res
         mu_k: scalar,
         v_ref: scalar,  # reference impact speed of the viscous form [m/s]
         dt: scalar,  # [s]
-        pull: scalar,  # cohesive pull [N] (read by the cohesive law only)
+        adhesion: scalar,  # JKR's w [J/m^2] (the JKR law only)
+        pull: scalar,  # an attractive normal force [N] (SJKR, bridge)
     ):
         zero = scalar(0.0)
         v_n = wp.dot(v_damp, normal)  # d(delta)/dt, > 0 while approaching
-        a = wp.sqrt(r_eff * overlap)  # contact radius
-        f_elastic = scalar(4.0) / scalar(3.0) * youngs * a * overlap
+        rate = wp.dot(v_contact, normal)  # d(delta)/dt over the step, from the drift's velocities
+        a = zero
+        f_elastic = zero
+        if wp.static(jkr):
+            a = jkr_radius(overlap, r_eff, youngs, adhesion)
+            f_elastic = (scalar(4.0) / scalar(3.0) * youngs * a * a * a / r_eff
+                         - wp.sqrt(scalar(EIGHT_PI) * adhesion * youngs * a * a * a))
+        elif wp.static(apart):  # a bridge's spheres may be apart: no solid contact there
+            a = wp.sqrt(r_eff * wp.max(overlap, zero))
+            f_elastic = scalar(4.0) / scalar(3.0) * youngs * a * wp.max(overlap, zero)
+        else:
+            a = wp.sqrt(r_eff * overlap)  # contact radius
+            f_elastic = scalar(4.0) / scalar(3.0) * youngs * a * overlap
         c_n = zero
         c_t = zero
         if wp.static(viscous):
@@ -103,16 +209,21 @@ def _make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "res
             c_t = c_n
         else:
             c_n = damping * wp.sqrt(scalar(2.0) * youngs * a * m_eff)
-        f_n = wp.max(f_elastic + c_n * v_n, zero)
-        limit = f_n
-        if wp.static(cohesive):
-            f_n = f_n - pull
-            limit = wp.abs(f_n)
+        f_n = zero
+        limit = zero
+        if wp.static(jkr):  # in tension too, down to the rupture; friction rides on F + 2 F_c (Thornton & Yin)
+            f_n = f_elastic + c_n * v_n
+            limit = wp.abs(f_elastic + scalar(THREE_PI) * adhesion * r_eff)
+        else:
+            f_n = wp.max(f_elastic + c_n * v_n, zero)
+            limit = f_n
+            if wp.static(pulled):
+                f_n = f_n - pull
+                limit = wp.abs(f_n)
 
         f_t = vec3(zero, zero, zero)
         xi_new = vec3(zero, zero, zero)
         if wp.static(friction):
-            rate = wp.dot(v_contact, normal)  # d(delta)/dt over the step, from the drift's velocities
             v_t = v_contact - rate * normal
             v_t_damp = v_damp - v_n * normal
             # rotate the stored spring into the current tangent plane and by the twist, keeping its length:
@@ -127,14 +238,23 @@ def _make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "res
                 scale = xi_len / xi_p_len
             if wp.static(incremental):
                 # loading (delta_old = delta - rate dt < delta): the stored force is kept, xi scaled by
-                # sqrt(delta_old/delta); unloading: xi kept (the clamp gives 1), branch-free
-                scale = scale * wp.sqrt(wp.clamp(scalar(1.0) - rate * dt / overlap, zero, scalar(1.0)))
+                # k_t(delta_old)/k_t(delta), sqrt(delta_old/delta) for Hertz; unloading: xi kept (the clamp
+                # gives 1), branch-free
+                if wp.static(jkr):
+                    scale = scale * wp.clamp(jkr_radius(overlap - rate * dt, r_eff, youngs, adhesion) / a, zero,
+                                             scalar(1.0))
+                else:
+                    scale = scale * wp.sqrt(wp.clamp(scalar(1.0) - rate * dt / overlap, zero, scalar(1.0)))
             xi_p = xi_p * scale
             xi_new = xi_p + v_t * dt
             k_t = scalar(8.0) * shear * a
             if wp.static(not viscous):
                 c_t = damping * wp.sqrt(k_t * m_eff)
             f_t = -k_t * xi_new - c_t * v_t_damp
+            if wp.static(apart):
+                if overlap <= zero:  # a bridge between spheres apart carries no tangential force
+                    f_t = vec3(zero, zero, zero)
+                    xi_new = vec3(zero, zero, zero)
             f_t_len = wp.length(f_t)
             if f_t_len > mu_s * limit:
                 if f_t_len > zero:
@@ -156,23 +276,43 @@ def make_contact_law(scalar=wp.float32, friction: bool = True, damping: str = "r
     ValueError."""
     from .constants import contact_geometry_struct, pair_constants_struct
 
-    if cohesion not in ("", "sjkr"):
-        raise ValueError(f"cohesion={cohesion!r}; allowed: '', 'sjkr'")
+    if cohesion not in ("", "sjkr", "jkr", "bridge"):
+        raise ValueError(f"cohesion={cohesion!r}; allowed: '', 'sjkr', 'jkr', 'bridge'")
     vec3 = types(scalar).vec3
     geometry, constants = contact_geometry_struct(scalar, cohesion), pair_constants_struct(scalar, cohesion)
-    law = _make_pair_law(scalar, friction, damping, tangential, bool(cohesion))
+    law = _make_pair_law(scalar, friction, damping, tangential, cohesion)
 
-    if cohesion:
+    if cohesion == "sjkr":
         @wp.func
-        def cohesive_law(g: geometry, c: constants, xi: vec3, v_ref: scalar, dt: scalar):
+        def sjkr_law(g: geometry, c: constants, xi: vec3, v_ref: scalar, dt: scalar):
             return law(g.normal, g.overlap, g.v_contact, g.v_damp, g.twist, xi, g.r_eff, g.m_eff, c.youngs, c.shear,
-                       c.damping, c.static_friction, c.friction, v_ref, dt, c.adhesion * g.area)
+                       c.damping, c.static_friction, c.friction, v_ref, dt, scalar(0.0), c.adhesion * g.area)
 
-        return cohesive_law
+        return sjkr_law
+
+    if cohesion == "bridge":
+        bridge_pull = make_bridge_pull(scalar)
+
+        @wp.func
+        def bridge_law(g: geometry, c: constants, xi: vec3, v_ref: scalar, dt: scalar):
+            pull = bridge_pull(g.overlap, g.r_eff, wp.dot(g.v_damp, g.normal), c.adhesion, c.bridge_volume,
+                               c.bridge_contact_angle, c.bridge_viscosity)
+            return law(g.normal, g.overlap, g.v_contact, g.v_damp, g.twist, xi, g.r_eff, g.m_eff, c.youngs, c.shear,
+                       c.damping, c.static_friction, c.friction, v_ref, dt, scalar(0.0), pull)
+
+        return bridge_law
+
+    if cohesion == "jkr":
+        @wp.func
+        def jkr_law(g: geometry, c: constants, xi: vec3, v_ref: scalar, dt: scalar):
+            return law(g.normal, g.overlap, g.v_contact, g.v_damp, g.twist, xi, g.r_eff, g.m_eff, c.youngs, c.shear,
+                       c.damping, c.static_friction, c.friction, v_ref, dt, c.adhesion, scalar(0.0))
+
+        return jkr_law
 
     @wp.func
     def contact_law(g: geometry, c: constants, xi: vec3, v_ref: scalar, dt: scalar):
         return law(g.normal, g.overlap, g.v_contact, g.v_damp, g.twist, xi, g.r_eff, g.m_eff, c.youngs, c.shear,
-                   c.damping, c.static_friction, c.friction, v_ref, dt, scalar(0.0))
+                   c.damping, c.static_friction, c.friction, v_ref, dt, scalar(0.0), scalar(0.0))
 
     return contact_law

@@ -33,28 +33,35 @@ from ..precision import types
 from .. import diagnostics as dg
 from .forces import make_particle_motion
 from .meshes import make_closest_point
+from ..cohesion import HELD
+from .hertz_mindlin import make_release
 from .wall_law import make_wall_contact, make_wall_load
 from ..span import bind, make_guard, make_span
 
 
 @functools.cache
-def make_wall_producers(scalar):
-    """Return ``(plane_records, mesh_records)``, each ``(i, x, ri, n, ...) -> n``: sphere i's records
+def make_wall_producers(scalar, held: bool = False):
+    """Return ``(plane_records, mesh_records)``, each ``(i, x, ri, hold, n, ...) -> n``: sphere i's records
     from the planes, or from its candidate triangles, appended after the first ``n``; the count may
-    pass ``record_capacity`` (the caller reports the overflow; records beyond it are not written)."""
+    pass ``record_capacity`` (the caller reports the overflow; records beyond it are not written).
+    ``held``: surfaces up to ``hold`` [m] away give records too (overlap > -hold: contacts that hold apart,
+    JKR or a liquid bridge, which the consumer keeps only while they hold); otherwise ``hold`` is not read."""
     vec3 = types(scalar).vec3
     quat = types(scalar).quat
     closest = make_closest_point(scalar)
 
     @wp.func
-    def plane_records(x: vec3, ri: scalar, n_in: int, base: int, record_capacity: int, num_planes: int,
+    def plane_records(x: vec3, ri: scalar, hold: scalar, n_in: int, base: int, record_capacity: int, num_planes: int,
                       plane_point: wp.array(dtype=vec3), plane_normal: wp.array(dtype=vec3),
                       record_wall: wp.array(dtype=wp.int32), record_key: wp.array(dtype=wp.int32),
                       record_normal: wp.array(dtype=vec3), record_overlap: wp.array(dtype=scalar)):
         n = n_in
+        reach = ri
+        if wp.static(held):
+            reach = ri + hold
         for p in range(num_planes):
             gap = wp.dot(x - plane_point[p], plane_normal[p])
-            if gap < ri:
+            if gap < reach:
                 if n < record_capacity:
                     record_wall[base + n] = p
                     record_key[base + n] = p
@@ -76,7 +83,8 @@ def make_wall_producers(scalar):
                                          mesh_vertices[tri[1]], mesh_vertices[tri[2]])) + tr
 
     @wp.func
-    def mesh_records(i: int, x: vec3, ri: scalar, n_in: int, base: int, record_capacity: int, num_planes: int,
+    def mesh_records(i: int, x: vec3, ri: scalar, hold: scalar, n_in: int, base: int, record_capacity: int,
+                     num_planes: int,
                      mesh_vertices: wp.array(dtype=vec3), mesh_triangles: wp.array(dtype=wp.vec3i),
                      triangle_group: wp.array(dtype=wp.int32), triangle_wall: wp.array(dtype=wp.int32),
                      triangle_slots: int, wall_rotation: wp.array(dtype=quat),
@@ -86,6 +94,9 @@ def make_wall_producers(scalar):
                      record_normal: wp.array(dtype=vec3), record_overlap: wp.array(dtype=scalar)):
         zero = scalar(0.0)
         n = n_in
+        reach = ri
+        if wp.static(held):
+            reach = ri + hold
         nc = wp.min(candidate_count[i], triangle_slots)
         cbase = i * triangle_slots
         for k in range(nc):
@@ -94,7 +105,7 @@ def make_wall_producers(scalar):
                 continue
             d = x - mesh_point(t, x, mesh_vertices, mesh_triangles, triangle_wall, wall_rotation, wall_translation)
             dist = wp.length(d)
-            if dist >= ri or dist <= zero:
+            if dist >= reach or dist <= zero:
                 continue
             nrm = d / dist  # from the wall into the sphere
             group = triangle_group[t]
@@ -108,7 +119,7 @@ def make_wall_producers(scalar):
                         d2 = x - mesh_point(t2, x, mesh_vertices, mesh_triangles, triangle_wall, wall_rotation,
                                             wall_translation)
                         dist2 = wp.length(d2)
-                        if dist2 < ri and (dist2 < dist or (dist2 == dist and k2 < k)):
+                        if dist2 < reach and (dist2 < dist or (dist2 == dist and k2 < k)):
                             if triangle_group[t2] == group:
                                 dropped = True
                             elif dist2 > zero:
@@ -120,7 +131,7 @@ def make_wall_producers(scalar):
                 record_wall[base + n] = triangle_wall[t]
                 record_key[base + n] = num_planes + group
                 record_normal[base + n] = nrm
-                record_overlap[base + n] = ri - dist  # R - |d| > 0 as tested
+                record_overlap[base + n] = ri - dist  # R - |d| > 0 as tested (> -hold where contacts hold)
             n += 1
         return n
 
@@ -140,7 +151,9 @@ def make_wall_consumer(features, predicted: bool = False):
     wall_contact = make_wall_contact(scalar, friction, features.damping, features.rolling, features.tangential,
                                      features.cohesion)
     add_wall_load = make_wall_load(scalar, moving, features.wall_loads)
-    history = friction or spring
+    holds = features.cohesion in HELD
+    release = make_release(scalar, features.cohesion or "jkr")
+    history = friction or spring or holds  # (held: the key of a surface in contact is the contact's bond)
     K = dg.WALL_CONTACTS  # a constant, so that the loops over the slots unroll
 
     @wp.func
@@ -172,6 +185,13 @@ def make_wall_consumer(features, predicted: bool = False):
                 for s in range(K):
                     if slot < 0 and wall_key[base + s] == key:
                         slot = s
+                if wp.static(holds):
+                    # apart: only a contact made before holds, until it lets go (its slot then ends below)
+                    if overlap <= zero:
+                        if slot < 0:
+                            continue
+                        if overlap <= release(ri, wall_constants[row + wall]):
+                            continue
                 if slot < 0:
                     for s in range(K):
                         if slot < 0 and ((used >> s) & 1) == 0 and wall_key[base + s] == 0:
@@ -245,7 +265,7 @@ def make_wall_pass_kernel(features, predicted: bool = False, threaded: bool = Fa
     scalar, vec3 = features.scalar, features.vec3
     planes, meshes = features.walls, features.meshes
     turns = features.friction or bool(features.rolling)
-    plane_records, mesh_records = make_wall_producers(scalar)
+    plane_records, mesh_records = make_wall_producers(scalar, features.cohesion in HELD)
     wall_forces = make_wall_consumer(features, predicted)
     particle_motion = make_particle_motion(vec3, predicted)
     skip = make_guard(threaded)
@@ -264,6 +284,7 @@ def make_wall_pass_kernel(features, predicted: bool = False, threaded: bool = Fa
         mesh_triangles: wp.array(dtype=wp.vec3i),  # (T,) global vertex indices
         triangle_group: wp.array(dtype=wp.int32),  # (T,) global smooth-surface id
         triangle_wall: wp.array(dtype=wp.int32),  # (T,) wall index
+        wall_hold: scalar,  # m: how far apart a held wall contact can be (JKR, bridges; read only with them)
         # Plan:
         damping_reference_speed: scalar,  # m/s, reference speed of the viscous damping form
         dt: scalar,  # s
@@ -317,10 +338,10 @@ def make_wall_pass_kernel(features, predicted: bool = False, threaded: bool = Fa
         base = i * K
         n = int(0)
         if wp.static(planes):
-            n = plane_records(x, ri, n, base, K, num_planes, plane_point, plane_normal, record_wall,
+            n = plane_records(x, ri, wall_hold, n, base, K, num_planes, plane_point, plane_normal, record_wall,
                               record_key, record_normal, record_overlap)
         if wp.static(meshes):
-            n = mesh_records(i, x, ri, n, base, K, num_planes, mesh_vertices, mesh_triangles,
+            n = mesh_records(i, x, ri, wall_hold, n, base, K, num_planes, mesh_vertices, mesh_triangles,
                              triangle_group, triangle_wall, triangle_slots, wall_rotation,
                              wall_translation, wall_enabled, candidate_count, candidate_triangle,
                              record_wall, record_key, record_normal, record_overlap)
@@ -361,7 +382,7 @@ def launch_wall_forces(kernel, model, plan, contacts, walls, state, status, span
         particle_material=model.particle_material, wall_constants=model.wall_constants,
         num_planes=model.num_planes, num_walls=model.num_walls, mesh_vertices=model.mesh_vertices,
         mesh_triangles=model.mesh_triangles, triangle_group=model.triangle_group, triangle_wall=model.triangle_wall,
-        damping_reference_speed=s(plan.damping_reference_speed), dt=s(plan.dt), max_overlap=s(plan.max_overlap),
+        wall_hold=s(model.wall_hold), damping_reference_speed=s(plan.damping_reference_speed), dt=s(plan.dt), max_overlap=s(plan.max_overlap),
         triangle_slots=c.triangle_slots,
         plane_point=w.plane_point, plane_normal=w.plane_normal, wall_rotation=w.rotation,
         wall_translation=w.translation, wall_enabled=w.enabled, wall_velocity=w.velocity,

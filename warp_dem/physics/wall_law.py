@@ -93,7 +93,7 @@ def make_wall_contact(scalar=wp.float32, friction: bool = True, damping: str = "
     constants = pair_constants_struct(scalar, cohesion)
     contact_law = make_contact_law(scalar, friction, damping, tangential, cohesion)
     wall_geometry = make_wall_geometry(scalar, cohesion)
-    cohesive = bool(cohesion)
+    cohesive, sjkr = bool(cohesion), cohesion == "sjkr"
     rolling_law = make_rolling_law(scalar, rolling or "cdt")
     rolls = bool(rolling)
 
@@ -105,7 +105,7 @@ def make_wall_contact(scalar=wp.float32, friction: bool = True, damping: str = "
         g = wall_geometry(x, radius, mass, v - v_wall, w, v_damp - v_wall, w_damp, point, normal)
         g.overlap = overlap
         g.twist = scalar(0.5) * wp.dot(w + w_wall, g.normal) * dt  # the mean spin of sphere and wall about n
-        if wp.static(cohesive):
+        if wp.static(sjkr):
             g.area = scalar(wp.pi) * overlap * (scalar(2.0) * radius - overlap)
         f_n, f_t, xi_new = contact_law(g, c, xi, v_ref, dt)
         if overlap > radius:

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -116,3 +117,194 @@ def sjkr_rest(precision: str = "float64", quick: bool = False):
     rows = [check("cohesion.sjkr_rest", f"rest overlap on a plane / delta_ref = {ref:.4e} m (Hertz = k A, k = {K:g} J/m^3)",
                   delta / ref, 1.0, tol, "rel")]
     return rows, {"t": np.arange(1, len(z) + 1) * 500 * sim.dt, "overlap": R1 - np.asarray(z), "overlap_ref": np.array([ref])}
+
+
+W_ADHESION = 0.5  # J/m^2: JKR's w, a strongly adhesive pair of 1 mm spheres (F_c ~ 1e-3 N, 100 x their weight)
+
+
+def _jkr_radius_ref(delta: float, w: float, youngs: float, r_eff: float) -> float:
+    """JKR's contact radius of an overlap on the stable branch, by bisection in float64 (the reference)."""
+    a_c = (math.pi * w * r_eff**2 / (8.0 * youngs)) ** (1.0 / 3.0)  # the branch starts at the turning point
+    lo, hi = a_c, a_c + math.sqrt(r_eff * max(delta, 0.0)) + 10.0 * a_c
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if mid**2 / r_eff - math.sqrt(2.0 * math.pi * w * mid / youngs) < delta:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def _jkr_loss(w: float, youngs: float, r_eff: float) -> float:
+    """The energy [J] an approach-separation cycle loses: -int_{delta_c}^{0} F d(delta) along the curve,
+    U(a) = 8 E* a^5 / (15 R*^2) - 4 sqrt(2 pi w E*) a^(7/2) / (3 R*) + pi w a^2 between a_c and a_1, the
+    radius where delta = 0: a_1 = (2 pi w R*^2 / E*)^(1/3)."""
+    def u(a):
+        return (8.0 * youngs * a**5 / (15.0 * r_eff**2) - 4.0 * math.sqrt(2.0 * math.pi * w * youngs) * a**3.5
+                / (3.0 * r_eff) + math.pi * w * a**2)
+
+    a_c = (math.pi * w * r_eff**2 / (8.0 * youngs)) ** (1.0 / 3.0)
+    a_1 = (2.0 * math.pi * w * r_eff**2 / youngs) ** (1.0 / 3.0)
+    return -(u(a_1) - u(a_c))
+
+
+def jkr_cycle(precision: str = "float64", quick: bool = False):
+    """A sphere driven at a constant speed onto a frozen one and back (no damping, no friction): the force-
+    overlap loop against JKR's curve, the pull-off force F_c = 1.5 pi w R*, the rupture overlap delta_c and
+    the energy the cycle loses."""
+    from ..cohesion import JKR, jkr_pull_off, jkr_rupture
+
+    m = Material(2500.0, E, NU, 1.0, 0.0, cohesion=JKR(W_ADHESION))
+    r_eff, youngs = R1 / 2.0, _e_star(False)
+    d_c, f_c = jkr_rupture(W_ADHESION, youngs, r_eff), jkr_pull_off(W_ADHESION, r_eff)
+    a0 = (9.0 * math.pi * W_ADHESION * r_eff**2 / (2.0 * youngs)) ** (1.0 / 3.0)
+    d_max = 2.0 * a0**2 / (3.0 * r_eff)  # twice the unloaded contact's overlap
+    dt, speed = 1e-7, 2e-2 if quick else 2e-3  # m/s: a step moves 2e-9 (2e-10) m, 5e-4 (5e-5) of |delta_c|
+    s = Scene(gravity=(0.0, 0.0, 0.0))
+    s.add_spheres(np.array([[0.0, 0.0, 0.0]]), R1, m, fixed=True)
+    gap = 0.05 * abs(d_c)
+    s.add_spheres(np.array([[2.0 * R1 + gap, 0.0, 0.0]]), R1, m)
+    sim = Simulation(s, dt=dt, precision=precision)
+    overlap, force = [], []
+    direction = -1.0
+    for _ in range(int(4.0 * (d_max + abs(d_c) + gap) / (speed * dt))):
+        sim.set("velocities", np.array([[0.0, 0.0, 0.0], [direction * speed, 0.0, 0.0]]))
+        sim.step(1)
+        x = sim.get("positions")
+        overlap.append(2.0 * R1 - (float(x[1, 0]) - float(x[0, 0])))
+        force.append(float(sim.get("forces")[1, 0]))  # along +x: > 0 pushes the spheres apart
+        if overlap[-1] >= d_max:
+            direction = 1.0
+        if direction > 0 and force[-1] == 0.0:
+            break
+    delta, f = np.asarray(overlap), np.asarray(force)
+    turn = int(np.argmax(delta))
+    touched = np.flatnonzero(f != 0.0)
+    on_curve = touched[touched > turn]  # the retraction, on JKR's curve all the way to the rupture
+    ref = np.array([jkr_force_ref(d, youngs, r_eff) for d in delta[on_curve]])
+    # work the contact does on the moving sphere over the cycle (forces at the step's end, trapezoid in x)
+    x1 = 2.0 * R1 - delta
+    work = float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(x1)))
+    eps = 1e-9 if precision == "float64" else 1e-3
+    name = "cohesion.jkr_cycle"
+    rows = [check(name, "max |F - F_JKR(delta)| / F_c on the retraction (bisection reference)",
+                  np.abs(f[on_curve] - ref).max() / f_c, 0.0, eps, "abs"),
+            check(name, "pull-off force -min F / (1.5 pi w R*)", -f.min() / f_c, 1.0, 1e-3),
+            check(name, "rupture overlap / delta_c", delta[touched[-1]] / d_c, 1.0, 1e-3),
+            check(name, "contact forms at delta = 0 on approach: first overlap touched / |delta_c|",
+                  delta[touched[0]] / abs(d_c), 0.0, 1e-3, "abs"),
+            check(name, "energy lost in the cycle / -int F d(delta) over [delta_c, 0]", -work / _jkr_loss(
+                W_ADHESION, youngs, r_eff), 1.0, 2e-3)]
+    a = np.linspace((math.pi * W_ADHESION * r_eff**2 / (8.0 * youngs)) ** (1.0 / 3.0), 1.2 * a0, 400)
+    d_ref = a**2 / r_eff - np.sqrt(2.0 * math.pi * W_ADHESION * a / youngs)
+    f_ref = 4.0 * youngs * a**3 / (3.0 * r_eff) - np.sqrt(8.0 * math.pi * W_ADHESION * youngs * a**3)
+    return rows, {"overlap": delta, "force": f, "curve_overlap": d_ref, "curve_force": f_ref,
+                  "pull_off": np.array([f_c]), "rupture": np.array([d_c])}
+
+
+def jkr_force_ref(delta: float, youngs: float, r_eff: float, w: float = W_ADHESION) -> float:
+    """JKR's force [N] of an overlap (float64 reference, ``_jkr_radius_ref``)."""
+    a = _jkr_radius_ref(delta, w, youngs, r_eff)
+    return 4.0 * youngs * a**3 / (3.0 * r_eff) - math.sqrt(8.0 * math.pi * w * youngs * a**3)
+
+
+def bridge_cycle(precision: str = "float64", quick: bool = False):
+    """Two spheres wetted with a pendular bridge (0.1 % of a sphere's volume of water-like liquid, theta = 0.2
+    rad), set touching and then driven apart at a constant speed: the capillary force against Willett's closed
+    form (cohesion.bridge_force, float64 NumPy), the rupture at S_c, and the lubrication force of a viscous
+    bridge against 6 pi mu R*^2 v / S."""
+    from ..cohesion import LiquidBridge, bridge_force, bridge_rupture
+
+    volume, gamma, theta = 1e-3 * 4.0 / 3.0 * math.pi * R1**3, 0.072, 0.2
+    s_c = bridge_rupture(volume, theta, R1)
+    dt = 1e-7
+    rows, curves = [], {}
+    name = "cohesion.bridge_cycle"
+    eps = 1e-12 if precision == "float64" else 1e-4
+    for mu in (0.0, 1e-3):
+        m = Material(2500.0, E, NU, 1.0, 0.0, cohesion=LiquidBridge(volume, gamma, theta, viscosity=mu))
+        speed = (0.5 if quick else 0.05) if mu == 0.0 else 0.01  # m/s: 2.8e-4 (2.8e-5) of S_c a step
+        s = Scene(gravity=(0.0, 0.0, 0.0))
+        s.add_spheres(np.array([[0.0, 0.0, 0.0]]), R1, m, fixed=True)
+        s.add_spheres(np.array([[2.0 * R1 - 1e-8, 0.0, 0.0]]), R1, m)
+        sim = Simulation(s, dt=dt, precision=precision)
+        gap, force, before = [], [], [float(sim.get("forces")[1, 0])]
+        for _ in range(int(2.0 * s_c / (speed * dt)) if mu == 0.0 else 2000):
+            sim.set("velocities", np.array([[0.0, 0.0, 0.0], [speed, 0.0, 0.0]]))
+            sim.step(1)
+            x = sim.get("positions")
+            gap.append(float(x[1, 0]) - float(x[0, 0]) - 2.0 * R1)
+            force.append(float(sim.get("forces")[1, 0]))
+            before.append(force[-1])
+            if force[-1] == 0.0:
+                break
+        g, f = np.asarray(gap), np.asarray(force)
+        # the force pass sees the half-kicked velocity, speed + (dt/2) F_previous / m
+        v_pass = speed + 0.5 * dt * np.asarray(before[:len(f)]) / (4.0 / 3.0 * math.pi * R1**3 * 2500.0)
+        apart = g > 0.0
+        if mu == 0.0:
+            held = apart & (f != 0.0)
+            ref = -bridge_force(g[held], volume, gamma, theta, R1)
+            rows += [check(name, "max |F - F_Willett(S)| / F(0), spheres apart", np.abs(f[held] - ref).max()
+                           / bridge_force(0.0, volume, gamma, theta, R1), 0.0, eps, "abs"),
+                     check(name, "rupture: last gap held / S_c", g[held][-1] / s_c, 1.0, 2.0 * speed * dt / s_c),
+                     check(name, "ruptured within one step of S_c: first gap released / S_c", g[f == 0.0][0] / s_c,
+                           1.0, 2.0 * speed * dt / s_c)]
+            curves.update(gap=g[held], force=-f[held], force_ref=-ref, rupture=np.array([s_c]))
+        else:
+            r_eff = 0.5 * R1
+            sel = apart & (g > 1e-3 * r_eff)
+            v_n = -v_pass[sel]  # closing rate, < 0: separating
+            ref = -(bridge_force(g[sel], volume, gamma, theta, R1) - 6.0 * math.pi * mu * r_eff**2 * v_n / g[sel])
+            rows.append(check(name, "viscous bridge: max |F - (F_Willett - 6 pi mu R*^2 v_n / S)| / F(0)",
+                              np.abs(f[sel] - ref).max() / bridge_force(0.0, volume, gamma, theta, R1), 0.0,
+                              1e3 * eps, "abs"))
+    return rows, curves
+
+
+def _heap_scene(k: float, beads: int, seed: int = 1):
+    """A lifted-cylinder heap: ``beads`` beads of radius 1.5 mm (mu = 0.5, mu_r = 0.05, SJKR ``k``) poured into
+    an open cylinder of radius 12.5 mm standing on a base of frozen beads (a hexagonal layer of the same
+    beads, so the heap's foot cannot roll away), the cylinder lifted at 0.1 m/s from 0.25 s to 0.7 s."""
+    from ..geometry import Motion
+    from ..scenes.equipment import drum_mesh
+
+    r = 1.5e-3
+    bead = Material(2500.0, 5e6, 0.3, 0.5, 0.5, rolling_friction=0.05, cohesion=SJKR(k) if k > 0 else None)
+    dry = dataclasses.replace(bead, cohesion=None)
+    s = Scene(gravity=(0.0, 0.0, -9.81))
+    s.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), material=dry)
+    rows = np.arange(-16, 17)
+    base = np.array([[2 * r * (i + 0.5 * (j % 2)), math.sqrt(3.0) * r * j, r] for j in rows for i in rows])
+    s.add_spheres(base[np.hypot(base[:, 0], base[:, 1]) < 0.045], r, bead, fixed=True)
+    v, t = drum_mesh(0.0125, 0.05)
+    s.add_mesh(np.c_[v[:, 0], -v[:, 2], v[:, 1] + 0.025 + 2 * r], t, material=dry, name="cylinder",
+               motion=Motion(linear_velocity=(0.0, 0.0, 0.1), start=0.25, stop=0.7))
+    s.add_box_fill((-0.0085, -0.0085, 2.2 * 2 * r), (0.0085, 0.0085, 0.16), bead, radii=r, count=beads, seed=seed)
+    return s
+
+
+def cohesive_heap(precision: str = "float64", quick: bool = False):
+    """A dry heap and a cohesive one (SJKR k = 1e5 J/m^3, cohesive Bond number ~ 4.5 by examples/
+    cohesive_drum.py's definition), lifted-cylinder tests on a base of frozen beads: the cohesive heap
+    stands steeper (its angle of repose, ``sweep.measures.heap_angle``, at least 5 degrees more)."""
+    from ..sweep.measures import heap_angle
+
+    beads = 300 if quick else 700
+    angles, curves = {}, {}
+    for k in (0.0, 1e5):
+        sim = Simulation(_heap_scene(k, beads), precision=precision, check_every=500)
+        sim.step(int(0.9 / sim.dt))
+        moving = ~sim.get("fixed")
+        x, r = sim.get("positions")[moving], sim.get("radii")[moving]
+        floor = 2 * 1.5e-3
+        keep = x[:, 2] >= floor
+        angles[k] = heap_angle(x[keep], r[keep], (0.0, 0.0), floor, band=(0.2, 0.85))[0]
+        curves[f"rho_{int(k)}"] = np.hypot(x[:, 0], x[:, 1])
+        curves[f"top_{int(k)}"] = x[:, 2] + r
+    name = "cohesion.cohesive_heap"
+    rise = angles[1e5] - angles[0.0]
+    # one-sided (steeper by at least 5 degrees): the row holds min(rise, 5), the rise itself is in its label
+    rows = [check(name, f"min(cohesive - dry angle, 5) [deg]: {angles[1e5]:.1f} - {angles[0.0]:.1f} = {rise:.1f}, "
+                  f"{beads} beads, k = 1e5 J/m^3 (Bo ~ 4.5)", min(rise, 5.0), 5.0, 1e-9, "abs")]
+    return rows, curves

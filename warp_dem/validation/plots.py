@@ -249,12 +249,44 @@ def plot_sjkr_rest(result, d):
     return _save(fig, d, "sjkr_rest.png"), "SJKR: the overlap of a sticky sphere on a plane settles where Hertz = k A"
 
 
+def plot_jkr_cycle(result, d):
+    c = _curves(result, "JKR cycle")
+    if "overlap" not in c:
+        return None
+    fig, a = plt.subplots(figsize=(5.2, 3.6))
+    f_c = float(np.asarray(c["pull_off"]).ravel()[0])
+    d_c = abs(float(np.asarray(c["rupture"]).ravel()[0]))
+    a.plot(np.asarray(c["curve_overlap"]) / d_c, np.asarray(c["curve_force"]) / f_c, "k--", lw=1,
+           label="JKR curve (closed form)")
+    a.plot(np.asarray(c["overlap"]) / d_c, np.asarray(c["force"]) / f_c, "C3-", lw=1.2,
+           label="warp_dem: approach, then separation")
+    a.axhline(-1.0, color="C0", ls=":", lw=1, label="pull-off -1.5 pi w R*")
+    a.set(xlabel="overlap / |delta_c|", ylabel="force / F_c", title="JKR: the force-overlap loop")
+    a.legend(fontsize=7)
+    return _save(fig, d, "jkr_cycle.png"), ("JKR: force against overlap for a driven approach and separation, "
+                                            "over the closed-form curve; the loop's area is the energy lost")
+
+
+def plot_bridge(result, d):
+    c = _curves(result, "bridge")
+    if "gap" not in c:
+        return None
+    fig, a = plt.subplots(figsize=(5.2, 3.4))
+    s_c = float(np.asarray(c["rupture"]).ravel()[0])
+    a.plot(np.asarray(c["gap"]) / s_c, np.asarray(c["force_ref"]) * 1e3, "k--", lw=1, label="Willett et al. 2000")
+    a.plot(np.asarray(c["gap"])[::40] / s_c, np.asarray(c["force"])[::40] * 1e3, "C3o", ms=3, label="warp_dem")
+    a.axvline(1.0, color="C0", ls=":", lw=1, label="rupture distance S_c")
+    a.set(xlabel="gap / S_c", ylabel="capillary force [mN]", title="liquid bridge: force against the gap")
+    a.legend(fontsize=7)
+    return _save(fig, d, "bridge.png"), "Liquid bridge: the capillary force against the gap, to the rupture at S_c"
+
+
 def draw_all(result, d):
     """Draw every plot whose case ran; returns ([(file name, caption)], [failure messages])."""
     jobs = [lambda: plot_normal(result, d, "C&O T1", "test1_normal.png", "T1 sphere-sphere"),
             lambda: plot_normal(result, d, "C&O T2", "test2_normal.png", "T2 sphere-plane"),
             plot_order, plot_test3, plot_test4, plot_test5, plot_test6_8, plot_slip_to_roll, plot_rolling_stop,
-            plot_cg_floor, plot_cg_hydrostatic, plot_cg_janssen, plot_sjkr, plot_sjkr_rest]
+            plot_cg_floor, plot_cg_hydrostatic, plot_cg_janssen, plot_sjkr, plot_sjkr_rest, plot_jkr_cycle, plot_bridge]
     out, failures = [], []
     for job in jobs:
         try:

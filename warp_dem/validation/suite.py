@@ -77,6 +77,10 @@ CASES = (
     Case("SJKR force", "cohesion_cases", "sjkr_force",
          "SJKR cohesion: the pull k A of sphere pairs, planes and meshes against the intersection circle's area"),
     Case("SJKR rest", "cohesion_cases", "sjkr_rest", "a sticky sphere settles on a plane where Hertz = k A"),
+    Case("JKR cycle", "cohesion_cases", "jkr_cycle",
+         "JKR: a driven approach and separation: the force-overlap loop, pull-off force, rupture overlap, energy lost"),
+    Case("bridge", "cohesion_cases", "bridge_cycle",
+         "liquid bridge: Willett's capillary force against the gap, the rupture at S_c, the lubrication force"),
     _deviation("objectivity.tangential_loop_total", "objectivity", "tangential_loop_total",
                "Known deviation of tangential='total' (a row expected to FAIL): the total-form spring returns "
                "more work than it was given around a non-proportional loop"),
