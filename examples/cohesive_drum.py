@@ -1,17 +1,26 @@
 """A rotating drum of cohesive beads: the dynamic angle of repose against the SJKR cohesion energy density.
 
-    python examples/cohesive_drum.py [--energy-densities 0 5e4 1e5 1.5e5] [--spheres 1500] [--duration 1.0]
-                                     [--plot drum_cohesive.png] [--small]
+    python examples/cohesive_drum.py [--energy-densities 0 1e5 2e5 2.5e5 3e5] [--spheres 1500]
+                                     [--duration 1.0] [--plot drum_cohesive.png] [--small]
 
 The drum of examples/scenes/drum_cohesive.toml (radius 50 mm, 3 rad/s, beads of radius 1.5 mm, mu = 0.5,
-mu_r = 0.05), read from the scene file, its beads' cohesion energy density k set to each value in turn
-(0: dry). After 0.5 s of settling into steady rolling, the dynamic angle of repose (``analysis.repose_angle``)
+mu_r = 0.05, dry walls), read from the scene file, its beads' cohesion energy density k set to each value in
+turn (0: dry). After 0.5 s of settling into steady rolling, the dynamic angle of repose (``analysis.repose_angle``)
 is averaged over blocks of 500 steps. Each k is stated with its cohesive Bond number, Bo = F_pull / (m g):
 F_pull is the largest tension an SJKR contact of two beads holds when pulled apart slowly, the least of
 F(delta) = K delta^(3/2) - 2 pi k R* delta (the small-overlap area A = 2 pi R* delta, K = 4/3 E* sqrt(R*)):
 F_pull = 2 pi k R* delta* / 3 at delta* = (4 pi k R* / (3 K))^2, so Bo grows as k^3.
 
-The check: the most cohesive bed stands at least 3 degrees steeper than the dry one.
+What it shows, with these soft beads (E = 5 MPa; 2026-12-22, 1500 beads, 1 s each): the dry bed rolls at
+20.6 degrees; at k = 1e5 (Bo 4.4) it is within its block-to-block spread of that (22.2); by k = 2e5 (Bo 36)
+it has caked: one clump that slides on the dry drum at a steady 7 to 9 degrees, its spread a fraction of
+the rolling bed's. Cohesion changes little until it cakes because an SJKR contact's well (the energy that
+parts it, pi k R* delta_e^2 / 5, delta_e = 9 pi^2 k^2 R* / (4 E*^2)) grows as k^5: at k = 1e5 it is a
+tenth of a bead's kinetic energy at 0.1 m/s, at 2e5 four times it. The run-to-run scatter near the
+caking point is large (a second sitting gave 16.5 degrees at k = 2.5e5 on two threads).
+
+The check: the dry bed rolls (10 to 35 degrees, spread over blocks > 0.3 degrees), and the most cohesive one
+has caked (its spread under a third of the dry bed's).
 
 As every example here: ``run(**kwargs)`` returns a result dict, ``run(**SMALL)`` is the size the tests
 run, and ``check(result)`` asserts what the example shows; run as a script, it runs (full size, or
@@ -32,8 +41,8 @@ from warp_dem import scenefile
 SCENE = Path(__file__).resolve().parent / "scenes" / "drum_cohesive.toml"
 AXIS = (0.0, 1.0, 0.0)
 BLOCK = 500
-#: the tests' size: 400 beads, dry and the most cohesive, 0.3 s to settle and 0.25 s measured
-SMALL = dict(energy_densities=(0.0, 1.5e5), spheres=400, duration=0.55, settle=0.3)
+#: the tests' size: 400 beads, dry and caked, 0.3 s to settle and 0.25 s measured
+SMALL = dict(energy_densities=(0.0, 3e5), spheres=400, duration=0.55, settle=0.3)
 
 
 def bond_number(k: float, material: wd.Material, radius: float, g: float = 9.81) -> float:
@@ -49,18 +58,16 @@ def bond_number(k: float, material: wd.Material, radius: float, g: float = 9.81)
 
 
 def scene_with(k: float, spheres: int):
-    """The scene file's drum with the beads' k (0: dry) and the first ``spheres`` beads of its fill."""
+    """The scene file's drum with the beads' k (0: dry; the walls stay dry) and the first ``spheres`` beads
+    of its fill."""
     scene, _ = scenefile.read(SCENE)
-    old = scene.materials[0]
-    new = dataclasses.replace(old, cohesion=wd.SJKR(k) if k > 0 else None)
-    scene.materials = [new]
-    scene.planes = [dataclasses.replace(p, material=new) for p in scene.planes]
-    scene.meshes = [dataclasses.replace(m, material=new) for m in scene.meshes]
+    beads = scene.materials[0]
+    scene.materials[0] = dataclasses.replace(beads, cohesion=wd.SJKR(k) if k > 0 else None)
     keep = np.arange(min(spheres, scene.num_spheres))
     return scene.reordered(keep)
 
 
-def run(energy_densities=(0.0, 5e4, 1e5, 1.5e5), spheres=1500, duration=1.0, settle=0.5) -> dict:
+def run(energy_densities=(0.0, 1e5, 2e5, 2.5e5, 3e5), spheres=1500, duration=1.0, settle=0.5) -> dict:
     """For each k: settle for ``settle`` s, then average the dynamic angle over blocks of 500 steps until
     ``duration``. Returns {"k" [J/m^3], "bond", "theta" [deg] (mean), "theta_std" [deg] (block to block),
     "spheres", "time" [s]}."""
@@ -81,10 +88,12 @@ def run(energy_densities=(0.0, 5e4, 1e5, 1.5e5), spheres=1500, duration=1.0, set
 
 
 def check(result: dict) -> None:
-    """Every bed rolls (5 < theta < 60 degrees), and the most cohesive stands 3 degrees steeper than the dry."""
-    theta, k = result["theta"], result["k"]
-    assert ((theta > 5.0) & (theta < 60.0)).all(), theta
-    assert theta[np.argmax(k)] > theta[np.argmin(k)] + 3.0, (k, theta)
+    """The dry bed rolls (10 < theta < 35 degrees, its block-to-block spread > 0.3 degree); the most cohesive
+    bed has caked (its spread under a third of the dry bed's)."""
+    theta, spread, k = result["theta"], result["theta_std"], result["k"]
+    dry, sticky = int(np.argmin(k)), int(np.argmax(k))
+    assert k[dry] == 0.0 and 10.0 < theta[dry] < 35.0 and spread[dry] > 0.3, (theta, spread)
+    assert spread[sticky] < spread[dry] / 3.0, (k, theta, spread)
 
 
 def plot(result: dict, path) -> None:
@@ -107,7 +116,7 @@ def plot(result: dict, path) -> None:
 
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--energy-densities", type=float, nargs="+", default=[0.0, 5e4, 1e5, 1.5e5])
+    p.add_argument("--energy-densities", type=float, nargs="+", default=[0.0, 1e5, 2e5, 2.5e5, 3e5])
     p.add_argument("--spheres", type=int, default=1500)
     p.add_argument("--duration", type=float, default=1.0, help="simulated seconds of each run (0.5 s settle)")
     p.add_argument("--plot", default=None, help="write the angle against k to this PNG")

@@ -1,5 +1,5 @@
 """The wall examples, run small (loaded with ``runpy.run_path``, checked by their own ``check``): a cohesive
-drum that stands steeper than a dry one, a
+drum whose bed cakes, a
 drum's torque balance, a silo that discharges past its flow sensor, a piston's load path; their numbers come
 from warp_dem.analysis (measures.py)."""
 
@@ -50,9 +50,9 @@ def test_piston_load_path_balances():
 def test_a_cohesive_bed_stands_steeper_in_the_drum(tmp_path):
     ex = example("cohesive_drum")
     result = ex["run"](**ex["SMALL"])
-    ex["check"](result)  # the most cohesive (Bo ~ 15) stands 3 degrees steeper than the dry
-    assert result["bond"][0] == 0.0 and result["bond"][-1] > 10.0
+    ex["check"](result)  # the dry bed rolls, the most cohesive (Bo ~ 120) has caked
+    assert result["bond"][0] == 0.0 and result["bond"][-1] > 100.0
     with pytest.raises(AssertionError):  # the check can fail: beds alike
-        ex["check"](dict(result, theta=np.full(2, result["theta"][0])))
+        ex["check"](dict(result, theta_std=np.full(2, result["theta_std"][0])))
     ex["plot"](result, tmp_path / "angle.png")
     assert (tmp_path / "angle.png").stat().st_size > 1000

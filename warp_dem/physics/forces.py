@@ -15,7 +15,8 @@ from .. import diagnostics as dg
 from ..cohesion import HELD
 from ..model import Features
 from .constants import contact_geometry_struct
-from .hertz_mindlin import make_contact_law, make_release
+from .cohesion_law import make_release
+from .hertz_mindlin import make_contact_law
 from .rolling import make_rolling_law
 from ..span import bind, make_guard, make_span, outside
 

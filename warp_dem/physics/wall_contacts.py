@@ -34,7 +34,7 @@ from .. import diagnostics as dg
 from .forces import make_particle_motion
 from .meshes import make_closest_point
 from ..cohesion import HELD
-from .hertz_mindlin import make_release
+from .cohesion_law import make_release
 from .wall_law import make_wall_contact, make_wall_load
 from ..span import bind, make_guard, make_span
 

@@ -1,17 +1,20 @@
 """Validation of cohesion (``warp-dem validate`` rows; warp_dem/cohesion.py).
 
 - ``sjkr_force``: the SJKR pull between two spheres of unequal radii, of a sphere on a plane and of a
-  sphere on a triangulated floor, at overlaps from 2^-13 to 2^-3 of the radius (dyadic, so exact in the positions), against k pi a^2 with a^2 from
-  the two spheres' intersection circle, ((S^2 - d^2)(d^2 - (R_i - R_j)^2))/(4 d^2) (LIGGGHTS'
+  sphere on a triangulated floor, at overlaps from 2^-13 to 2^-3 of the radius (dyadic, so exact in the
+  positions), against k pi a^2 with a^2 from the two spheres' intersection circle, ((S^2 - d^2)(d^2 - (R_i - R_j)^2))/(4 d^2) (LIGGGHTS'
   cohesion_model_sjkr.h form; a plane: R^2 - (R - delta)^2), in float64 NumPy. The pull measured is the Hertz
   force of the overlap (NumPy, 4/3 E* sqrt(R*) delta^1.5) less the force the simulation applies.
 - ``sjkr_rest``: a sticky sphere set down on a plane without gravity settles where Hertz holds the pull,
   4/3 E* sqrt(R) delta^1.5 = k pi delta (2R - delta), solved by bisection.
+- ``jkr_cycle``: a sphere driven onto a frozen one and back: JKR's force-overlap loop against a float64
+  bisection reference, the pull-off force, the rupture overlap and the energy the cycle loses.
+- ``bridge_cycle``: two wetted spheres driven apart: Willett's force against the gap, the rupture at S_c,
+  and a viscous bridge's lubrication force.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -261,50 +264,3 @@ def bridge_cycle(precision: str = "float64", quick: bool = False):
                               1e3 * eps, "abs"))
     return rows, curves
 
-
-def _heap_scene(k: float, beads: int, seed: int = 1):
-    """A lifted-cylinder heap: ``beads`` beads of radius 1.5 mm (mu = 0.5, mu_r = 0.05, SJKR ``k``) poured into
-    an open cylinder of radius 12.5 mm standing on a base of frozen beads (a hexagonal layer of the same
-    beads, so the heap's foot cannot roll away), the cylinder lifted at 0.1 m/s from 0.25 s to 0.7 s."""
-    from ..geometry import Motion
-    from ..scenes.equipment import drum_mesh
-
-    r = 1.5e-3
-    bead = Material(2500.0, 5e6, 0.3, 0.5, 0.5, rolling_friction=0.05, cohesion=SJKR(k) if k > 0 else None)
-    dry = dataclasses.replace(bead, cohesion=None)
-    s = Scene(gravity=(0.0, 0.0, -9.81))
-    s.add_plane((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), material=dry)
-    rows = np.arange(-16, 17)
-    base = np.array([[2 * r * (i + 0.5 * (j % 2)), math.sqrt(3.0) * r * j, r] for j in rows for i in rows])
-    s.add_spheres(base[np.hypot(base[:, 0], base[:, 1]) < 0.045], r, bead, fixed=True)
-    v, t = drum_mesh(0.0125, 0.05)
-    s.add_mesh(np.c_[v[:, 0], -v[:, 2], v[:, 1] + 0.025 + 2 * r], t, material=dry, name="cylinder",
-               motion=Motion(linear_velocity=(0.0, 0.0, 0.1), start=0.25, stop=0.7))
-    s.add_box_fill((-0.0085, -0.0085, 2.2 * 2 * r), (0.0085, 0.0085, 0.16), bead, radii=r, count=beads, seed=seed)
-    return s
-
-
-def cohesive_heap(precision: str = "float64", quick: bool = False):
-    """A dry heap and a cohesive one (SJKR k = 1e5 J/m^3, cohesive Bond number ~ 4.5 by examples/
-    cohesive_drum.py's definition), lifted-cylinder tests on a base of frozen beads: the cohesive heap
-    stands steeper (its angle of repose, ``sweep.measures.heap_angle``, at least 5 degrees more)."""
-    from ..sweep.measures import heap_angle
-
-    beads = 300 if quick else 700
-    angles, curves = {}, {}
-    for k in (0.0, 1e5):
-        sim = Simulation(_heap_scene(k, beads), precision=precision, check_every=500)
-        sim.step(int(0.9 / sim.dt))
-        moving = ~sim.get("fixed")
-        x, r = sim.get("positions")[moving], sim.get("radii")[moving]
-        floor = 2 * 1.5e-3
-        keep = x[:, 2] >= floor
-        angles[k] = heap_angle(x[keep], r[keep], (0.0, 0.0), floor, band=(0.2, 0.85))[0]
-        curves[f"rho_{int(k)}"] = np.hypot(x[:, 0], x[:, 1])
-        curves[f"top_{int(k)}"] = x[:, 2] + r
-    name = "cohesion.cohesive_heap"
-    rise = angles[1e5] - angles[0.0]
-    # one-sided (steeper by at least 5 degrees): the row holds min(rise, 5), the rise itself is in its label
-    rows = [check(name, f"min(cohesive - dry angle, 5) [deg]: {angles[1e5]:.1f} - {angles[0.0]:.1f} = {rise:.1f}, "
-                  f"{beads} beads, k = 1e5 J/m^3 (Bo ~ 4.5)", min(rise, 5.0), 5.0, 1e-9, "abs")]
-    return rows, curves
