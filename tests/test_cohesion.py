@@ -364,3 +364,17 @@ def test_a_held_wall_contact_lets_go_at_its_rupture(kind, wall):
             break
         gap = float(sim.get("positions")[0, 2]) - r
     assert gap is not None and abs(gap - limit) <= 1.5 * speed * 1e-7, (gap, limit)
+
+
+def test_a_wet_bed_on_two_threads_keeps_its_bits_from_run_to_run():
+    wet = wd.Material(2500.0, 5e6, 0.3, 0.5, 0.4, cohesion=wd.LiquidBridge(1e-13, 0.072, 0.0, 1e-3))
+    runs = []
+    for _ in range(2):
+        s = wd.Scene(gravity=(0.0, 0.0, -9.81))
+        s.add_plane((0, 0, 0), (0, 0, 1))
+        s.add_box_fill((-0.004, -0.004, 0.0), (0.004, 0.004, 0.012), wet, radii=0.0008, count=60, seed=2)
+        sim = wd.Simulation(s, device=DEVICE, threads=2)
+        sim.step(2000)
+        runs.append(sim.get("positions"))
+        assert (sim.contacts.contact_bond.numpy() != 0).any()
+    assert np.array_equal(runs[0], runs[1])
