@@ -156,7 +156,7 @@ def test_the_naming_rule_catches_a_swap():
 #: the floors of the package, lowest first: a module imports only modules on its own floor or below.
 #: Modules not named here (outputs, commands, scenes, validation, trade-off study) stand on the top floor.
 FLOORS = [
-    ["precision", "validate", "files", "restitution", "cohesion"],
+    ["precision", "validate", "files", "restitution", "cohesion", "periodic"],
     ["diagnostics", "materials", "distributions", "geometry", "physics.constants", "physics.rolling",
      "stepping.barrier", "sensors"],
     ["span", "placement", "physics.cohesion_law", "physics.hertz_mindlin", "physics.wall_law", "usd_stage"],

@@ -39,7 +39,7 @@ from .precision import types
 from .scene import Scene
 
 FORMAT = "warp_dem checkpoint"
-VERSION = 8  # 8: the frozen spheres, the cohesion model among the features; 7: the compiled features, the wall loads' sums, the initial scene's identity, the options as given
+VERSION = 8  # 8: the frozen spheres, the cohesion model and the periodic axes among the features; 7: the compiled features, the wall loads' sums, the initial scene's identity, the options as given
 # and the run's timeline (in internals); 6: the scene in scenefile's record form; 2: capacity, inlets, outlets, domain, removed particles; 3: meshes, wall motion, gravity;
 # 4: the status word lost its unused build-step slot; 5: plane and mesh springs in one keyed table
 # (wall_key, wall_history, wall_rolling), a wall-contact overflow slot in the status word
@@ -48,6 +48,13 @@ _STATE = ("positions", "velocities", "angular_velocities", "orientations", "forc
 #: what a listed pair carries in its slot (contacts.Contacts.pair_arrays), saved where the scene uses it
 PAIR_ARRAYS = ("contact_history", "contact_rolling", "contact_bond")
 _PREDICTED = ("velocities_predicted", "angular_velocities_predicted")
+
+
+def _state_names(options, features) -> tuple:
+    """The state arrays a checkpoint holds: ``_STATE``, the predicted velocities of "verlet_predicted", the
+    periods each centre has been wrapped by in a periodic scene."""
+    return (_STATE + (_PREDICTED if options.integrator == "verlet_predicted" else ())
+            + (("position_shift",) if features.periodic else ()))
 #: what ``internals`` must hold (Simulation.save writes them, Simulation.load reads them)
 INTERNALS = ("energy", "sorted_at", "peak_overlap", "identity", "given_options", "timeline")
 
@@ -205,7 +212,7 @@ def record(scene, options, model, state, contacts, walls, status, population, ke
             "radii": m.radius_np[:a][rows], "material": m.material_np[:a][rows].astype(np.int64),
             "fixed": m.fixed_np[:a][rows].astype(np.int64), "status": status.numpy(), "position_at_build": by_id(c.position_at_build.numpy()),
             "wall_force": walls.force.numpy(), "wall_torque": walls.torque.numpy()}
-    for name in _STATE + (_PREDICTED if options.integrator == "verlet_predicted" else ()):
+    for name in _state_names(options, m.features):
         data[name] = by_id(getattr(st, name).numpy())
     # pairs: the listed slots of each owner, as (owner id, partner id, slot), with their springs
     listed, owner_slot, partner_slot = c.listed()
@@ -385,7 +392,7 @@ def put(saved: Saved, model, state, contacts, walls, status, population) -> None
     n, k, a = m.particle_slots, c.neighbor_slots, len(order)
     slot_id = st.slot_ids
     rows = {}  # name -> (device array, rows in id order)
-    for name in _STATE + (_PREDICTED if saved.options.integrator == "verlet_predicted" else ()):
+    for name in _state_names(saved.options, m.features):
         rows[name] = (getattr(st, name), _need(z, name, (a, 4 if name == "orientations" else 3), where))
     rows["position_at_build"] = (c.position_at_build, _need(z, "position_at_build", (a, 3), where))
     rows["neighbor_count"] = (c.neighbor_count, _need(z, "neighbor_count", (a,), where))

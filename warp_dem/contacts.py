@@ -24,6 +24,7 @@ import numpy as np
 import warp as wp
 
 from .cohesion import HELD
+from .periodic import make_nearest_image, nearest_image_np
 from .precision import types
 
 from . import diagnostics as dg
@@ -120,22 +121,42 @@ def _cell_index(x: Any, inv: Any, dim_x: int, dim_y: int, dim_z: int):
             + _wrap(_cell_coord(x[0] * inv), dim_x))
 
 
+@wp.func
+def near(shift: int, x: Any, r: Any, lower: Any, length: Any):
+    """Whether the list build walks the image of a query at ``x`` shifted by ``shift`` periods (x + shift
+    length): always for no shift; on a periodic axis (``length`` > 0), the image back across the boundary
+    ``x`` is within ``r`` of (x - length near the top, x + length near the bottom)."""
+    if shift == 0:
+        return True
+    if length <= x - x:  # (0 of x's type: not periodic)
+        return False
+    if shift < 0:
+        return x + r >= lower + length
+    return x - r < lower
+
+
 @functools.cache
 def make_build_kernel(scalar, history: bool = True, rolling_history: bool = False, threaded: bool = False,
-                      held: bool = False):
+                      held: bool = False, periodic: bool = False):
     """The list build over every slot at the current positions (on one thread slot 0 also clears the
     rebuild flag and counts the build); ``held``: the pairs carry a bond flag (JKR: a contact held apart),
-    moved with them; ``threaded``: over the span's build range of slots, on one of
+    moved with them; ``periodic``: separations are nearest images, and a sphere within reach of a periodic
+    boundary also walks the cells around its images across it (so the grid's own period need not match);
+    ``threaded``: over the span's build range of slots, on one of
     several CPU threads (threads.py), each clearing its own status word's rebuild flag (every thread has read
     them all before) and thread 0 counting the build."""
     vec3 = types(scalar).vec3
     Span = make_span(vec3)
+    nearest_image = make_nearest_image(vec3)
+    images = 27 if periodic else 1  # the query's shifts by -1, 0, +1 periods on each axis
 
     @wp.kernel(module="unique")
     def build_neighbors(
         # Model:
         particle_radius: wp.array(dtype=scalar),  # (N,) m
         radius_max: scalar,  # m
+        period_lower: vec3,  # m, where each periodic axis's period starts (read only when periodic)
+        period_length: vec3,  # m, its length (0: not periodic)
         # Contacts:
         skin: scalar,  # m
         inv_dt: scalar,  # 1/s
@@ -187,7 +208,10 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
         for k in range(wp.min(neighbor_count[i], neighbor_slots)):
             j = neighbor_partner[base + k]
             reach = ri + particle_radius[j] + skin
-            if wp.length_sq(positions[j] - x) < reach * reach:
+            d = positions[j] - x
+            if wp.static(periodic):
+                d = nearest_image(d, period_length)
+            if wp.length_sq(d) < reach * reach:
                 neighbor_partner[base + kept] = j
                 if wp.static(history):
                     contact_history[base + kept] = contact_history[base + k]
@@ -202,42 +226,55 @@ def make_build_kernel(scalar, history: bool = True, rolling_history: bool = Fals
         # hash per axis), walked as rows along x: a row's cells are consecutive in the sorted order, so
         # it is one range of points (two where it wraps), with no per-cell lookup and wrap
         r = ri + radius_max + skin
-        x0 = _cell_coord((x[0] - r) * cell_width_inv)
-        nx = wp.min(_cell_coord((x[0] + r) * cell_width_inv) - x0, dim_x - 1) + 1
-        y0 = _cell_coord((x[1] - r) * cell_width_inv)
-        ny = wp.min(_cell_coord((x[1] + r) * cell_width_inv) - y0, dim_y - 1) + 1
-        z0 = _cell_coord((x[2] - r) * cell_width_inv)
-        nz = wp.min(_cell_coord((x[2] + r) * cell_width_inv) - z0, dim_z - 1) + 1
-        cx = _wrap(x0, dim_x)
-        for dz in range(nz):
-            for dy in range(ny):
-                row = (_wrap(z0 + dz, dim_z) * dim_y + _wrap(y0 + dy, dim_y)) * dim_x
-                for part in range(2):  # [cx, cx + nx) clipped to the row, then the wrapped rest
-                    lo = row + cx
-                    hi = row + wp.min(cx + nx, dim_x)
-                    if part == 1:
-                        lo = row
-                        hi = row + wp.max(cx + nx - dim_x, 0)
-                    for s in range(cell_first[lo], cell_first[hi]):
-                        j = cell_particle[s]
-                        if j > i:
-                            dist_sq = wp.length_sq(cell_position[s] - x)
-                            reach = ri + particle_radius[j] + skin
-                            if dist_sq < reach * reach:
-                                listed = bool(False)
-                                for k in range(kept):
-                                    if neighbor_partner[base + k] == j:
-                                        listed = True
-                                if not listed:
-                                    if n < neighbor_slots:
-                                        neighbor_partner[base + n] = j
-                                        if wp.static(history):
-                                            contact_history[base + n] = zero
-                                        if wp.static(rolling_history):
-                                            contact_rolling[base + n] = zero
-                                        if wp.static(held):
-                                            contact_bond[base + n] = scalar(0.0)
-                                    n += 1
+        for image in range(wp.static(images)):
+            q = x  # the point the cells are walked around: x, or (periodic) an image of it across a boundary
+            walks = bool(True)
+            if wp.static(periodic):
+                sx = image % 3 - 1
+                sy = (image // 3) % 3 - 1
+                sz = image // 9 - 1
+                walks = (near(sx, x[0], r, period_lower[0], period_length[0])
+                         and near(sy, x[1], r, period_lower[1], period_length[1])
+                         and near(sz, x[2], r, period_lower[2], period_length[2]))
+                q = x + vec3(scalar(sx) * period_length[0], scalar(sy) * period_length[1],
+                             scalar(sz) * period_length[2])
+            if walks:
+                x0 = _cell_coord((q[0] - r) * cell_width_inv)
+                nx = wp.min(_cell_coord((q[0] + r) * cell_width_inv) - x0, dim_x - 1) + 1
+                y0 = _cell_coord((q[1] - r) * cell_width_inv)
+                ny = wp.min(_cell_coord((q[1] + r) * cell_width_inv) - y0, dim_y - 1) + 1
+                z0 = _cell_coord((q[2] - r) * cell_width_inv)
+                nz = wp.min(_cell_coord((q[2] + r) * cell_width_inv) - z0, dim_z - 1) + 1
+                cx = _wrap(x0, dim_x)
+                for dz in range(nz):
+                    for dy in range(ny):
+                        row = (_wrap(z0 + dz, dim_z) * dim_y + _wrap(y0 + dy, dim_y)) * dim_x
+                        for part in range(2):  # [cx, cx + nx) clipped to the row, then the wrapped rest
+                            lo = row + cx
+                            hi = row + wp.min(cx + nx, dim_x)
+                            if part == 1:
+                                lo = row
+                                hi = row + wp.max(cx + nx - dim_x, 0)
+                            for s in range(cell_first[lo], cell_first[hi]):
+                                j = cell_particle[s]
+                                if j > i:
+                                    dist_sq = wp.length_sq(cell_position[s] - q)
+                                    reach = ri + particle_radius[j] + skin
+                                    if dist_sq < reach * reach:
+                                        listed = bool(False)
+                                        for k in range(kept):
+                                            if neighbor_partner[base + k] == j:
+                                                listed = True
+                                        if not listed:
+                                            if n < neighbor_slots:
+                                                neighbor_partner[base + n] = j
+                                                if wp.static(history):
+                                                    contact_history[base + n] = zero
+                                                if wp.static(rolling_history):
+                                                    contact_rolling[base + n] = zero
+                                                if wp.static(held):
+                                                    contact_bond[base + n] = scalar(0.0)
+                                            n += 1
         neighbor_count[i] = n
         position_at_build[i] = x
         # Tunnelling. A pair that closes by more than max_overlap of the smaller radius in one step can
@@ -281,7 +318,7 @@ def launch_list_build(kernel, model, contacts, state, status, span) -> wp.Launch
     c, s = contacts, model.features.scalar
     return bind(kernel, model.particle_slots, model.device, dict(
         particle_radius=model.particle_radius, radius_max=s(model.radius_max),
-        skin=s(c.skin), inv_dt=s(c.inv_dt), max_overlap=s(c.max_overlap), neighbor_slots=c.neighbor_slots,
+        period_lower=model.period_lower, period_length=model.period_length, skin=s(c.skin), inv_dt=s(c.inv_dt), max_overlap=s(c.max_overlap), neighbor_slots=c.neighbor_slots,
         cell_position=c.cell_position, cell_particle=c.cell_particle, cell_first=c.cell_first,
         cell_width_inv=c.cell_width_inv, dim_x=c.dim_x, dim_y=c.dim_y, dim_z=c.dim_z,
         positions=state.positions, velocities=state.velocities,
@@ -496,7 +533,8 @@ class Contacts:
         for diagnostics (energy budget, contact counts); never called in the step loop."""
         _, i, j = self.listed()
         x, r = positions_np, self.model.radius_np
-        touching = np.linalg.norm(x[i] - x[j], axis=1) < r[i] + r[j]
+        d = nearest_image_np(x[i] - x[j], self.model.period_length_np)  # (the nearest image, where periodic)
+        touching = np.linalg.norm(d, axis=1) < r[i] + r[j]
         return i[touching], j[touching]
 
     def touching_ids(self, state) -> np.ndarray:

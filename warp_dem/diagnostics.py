@@ -11,6 +11,7 @@ import weakref
 import numpy as np
 import warp as wp
 
+from .periodic import nearest_image_np
 from .precision import types
 
 REBUILD = 0  # 1: some particle moved more than skin/2, the neighbour list must be rebuilt
@@ -408,7 +409,8 @@ def check_start(status: np.ndarray, state, model, contacts, active: int, scene, 
     radius = dict(zip(state.particle_id.numpy()[:active].tolist(), model.radius_np[:active]))
     meshes = [(int(sid), int(wall), float(o / radius[int(sid)]))
               for sid, wall, o in zip(w["particle"], w["wall"], w["overlap"]) if scene.wall_refs[wall][0] == "mesh"]
-    raise ValueError(initial_overlaps(x, model.radius_np[:active], pairs, planes, state.slot_ids, max_overlap, meshes))
+    raise ValueError(initial_overlaps(x, model.radius_np[:active], pairs, planes, state.slot_ids, max_overlap, meshes,
+                                      model.period_length_np))
 
 
 def course(state, radius: np.ndarray, active: int, dt: float):
@@ -421,13 +423,13 @@ def course(state, radius: np.ndarray, active: int, dt: float):
 
 
 def initial_overlaps(x: np.ndarray, radius: np.ndarray, pairs, planes, order: np.ndarray, limit: float,
-                     mesh_contacts=()) -> str:
+                     mesh_contacts=(), period_length=None) -> str:
     """A message naming (by scene id ``order[k]``) the spheres that start deeper than ``limit`` of the
     smaller radius in a neighbour (``pairs``: the listed touching (i, j)), a plane (point, normal) or a
     mesh wall (``mesh_contacts``: (sphere id, wall id, overlap / radius) of each mesh contact), or at one
-    centre."""
+    centre. ``period_length`` (3,): the periodic axes' lengths (pairs meet as nearest images)."""
     i, j = pairs
-    dist = np.linalg.norm(x[i] - x[j], axis=1)
+    dist = np.linalg.norm(_separation(x, i, j, period_length), axis=1)
     deep = radius[i] + radius[j] - dist > limit * np.minimum(radius[i], radius[j])
     found = []
     for a, b, d in zip(i[deep], j[deep], dist[deep]):
@@ -450,7 +452,9 @@ def initial_overlaps(x: np.ndarray, radius: np.ndarray, pairs, planes, order: np
 
 @functools.cache
 def make_energy_kernel(scalar):
-    """Kinetic (translation + spin) plus gravitational energy, summed in float64 on the device."""
+    """Kinetic (translation + spin) plus gravitational energy, summed in float64 on the device; the height
+    is the unwrapped centre's in a periodic scene (``position_shift`` of the same length as the positions),
+    so a sphere that runs down a periodic chute and comes back at its top does not gain energy."""
     vec3 = types(scalar).vec3
 
     @wp.kernel(module="unique")
@@ -462,6 +466,7 @@ def make_energy_kernel(scalar):
         gravity: wp.array(dtype=vec3),  # (1,) m/s^2
         # State in:
         positions: wp.array(dtype=vec3),  # (N,) m
+        position_shift: wp.array(dtype=vec3),  # (N,) m, the periods crossed (periodic; length 1 otherwise)
         velocities: wp.array(dtype=vec3),  # (N,) m/s
         angular_velocities: wp.array(dtype=vec3),  # (N,) rad/s
         status: wp.array(dtype=wp.int32),  # (SIZE,) [ACTIVE]
@@ -475,21 +480,30 @@ def make_energy_kernel(scalar):
         v = velocities[i]
         w = angular_velocities[i]
         ke = wp.float64(0.5) * m * wp.float64(wp.dot(v, v))
-        ke += wp.float64(0.5) * wp.float64(wp.dot(w, w)) / wp.float64(particle_inv_inertia[i])
-        wp.atomic_add(energy, 0, ke - m * wp.float64(wp.dot(gravity[0], positions[i])))
+        if particle_inv_inertia[i] > scalar(0.0):  # (0: a frozen sphere, at rest)
+            ke += wp.float64(0.5) * wp.float64(wp.dot(w, w)) / wp.float64(particle_inv_inertia[i])
+        x = positions[i]
+        if position_shift.shape[0] == positions.shape[0]:
+            x = x + position_shift[i]
+        wp.atomic_add(energy, 0, ke - m * wp.float64(wp.dot(gravity[0], x)))
 
     return mechanical_energy
 
 
+def _separation(x: np.ndarray, i, j, period_length=None) -> np.ndarray:
+    d = x[i] - x[j]
+    return d if period_length is None else nearest_image_np(d, np.asarray(period_length, dtype=np.float64))
+
+
 def elastic_energy(x: np.ndarray, radius: np.ndarray, pairs: np.ndarray, youngs: np.ndarray, planes,
-                   wall_youngs) -> float:
+                   wall_youngs, period_length=None) -> float:
     """Hertz normal energy W = 8/15 E* sqrt(R*) delta^(5/2) [J] (physics-reference §2) of the touching
     ``pairs`` (P,2) with E* ``youngs`` (P,), and of spheres touching ``planes`` [(point, normal)] with
     E* ``wall_youngs`` (N, planes)."""
     w = 0.0
     if len(pairs):
         i, j = pairs[:, 0], pairs[:, 1]
-        d = radius[i] + radius[j] - np.linalg.norm(x[i] - x[j], axis=1)
+        d = radius[i] + radius[j] - np.linalg.norm(_separation(x, i, j, period_length), axis=1)
         r = radius[i] * radius[j] / (radius[i] + radius[j])
         w += float(np.sum(8.0 / 15.0 * youngs * np.sqrt(r) * np.clip(d, 0.0, None) ** 2.5))
     for k, (p, n) in enumerate(planes):

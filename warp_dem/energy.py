@@ -42,8 +42,8 @@ class EnergyBudget:
         m, st = self.model, self.state
         self._energy.zero_()
         wp.launch(self._kernel, dim=m.particle_slots, device=m.device,
-                  inputs=[m.particle_mass, m.particle_inv_inertia, self.walls.gravity, st.positions, st.velocities,
-                          st.angular_velocities, self.status], outputs=[self._energy])
+                  inputs=[m.particle_mass, m.particle_inv_inertia, self.walls.gravity, st.positions, st.position_shift,
+                          st.velocities, st.angular_velocities, self.status], outputs=[self._energy])
         return float(self._energy.numpy()[0])
 
     def elastic(self) -> float:
@@ -59,7 +59,8 @@ class EnergyBudget:
         planes = [(p, n) for p, n in zip(wl.plane_point.numpy()[:m.num_planes].astype(np.float64),
                                          wl.plane_normal.numpy()[:m.num_planes].astype(np.float64))]
         wall_youngs = wall_youngs[:, :m.num_planes]  # (the meshes' elastic energy is not counted)
-        return dg.elastic_energy(x, m.radius_np[:a], np.stack([i, j], 1), youngs, planes, wall_youngs)
+        return dg.elastic_energy(x, m.radius_np[:a], np.stack([i, j], 1), youngs, planes, wall_youngs,
+                                 m.period_length_np)
 
     def kinetic(self) -> float:
         """Translational plus rotational kinetic energy [J] of the active particles, on the host."""

@@ -18,6 +18,7 @@ import warp as wp
 from .precision import types
 
 from . import diagnostics as dg
+from .periodic import make_nearest_image, make_wrap
 from .span import bind, make_span, outside
 
 
@@ -34,7 +35,8 @@ def fold_loads(wall_force: wp.array(dtype=wp.vec3d), wall_torque: wp.array(dtype
 
 @functools.cache
 def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, leaving: bool = False,
-                          moving_meshes: bool = False, threaded: bool = False, frozen: bool = False):
+                          moving_meshes: bool = False, threaded: bool = False, frozen: bool = False,
+                          periodic: bool = False):
     """The kick-drift over every slot. ``leaving``: the scene has a domain or outlets; a drift that takes
     a centre out of the domain box or into an outlet box raises status[LEAVING] (the host removes the
     sphere at the next check). ``moving_meshes``: a mesh wall moves, so the list is also rebuilt once a
@@ -42,11 +44,13 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
     triangles were found). ``threaded``: over the span's kick range of slots, on one of several CPU
     threads (threads.py); the kick first folds in the reactions that the pair passes of other threads
     left for the slot. ``frozen``: a slot whose 1/m is 0 is a frozen sphere, held at rest (its forces
-    stay, as its load). Slot 0 does the once-a-step work (the step count, the walls' sums); a thread
+    stay, as its load). ``periodic``: a drift that takes a centre out of its period wraps it back (the
+    periods it crossed added to ``position_shift``), and the rebuild test takes the nearest image. Slot 0 does the once-a-step work (the step count, the walls' sums); a thread
     whose range lacks it does it at its first task."""
     vec3 = types(scalar).vec3
     quat = types(scalar).quat
     Span = make_span(vec3)
+    nearest_image, wrap = make_nearest_image(vec3), make_wrap(vec3)
 
     @wp.kernel(module="unique")
     def integrate(
@@ -59,6 +63,8 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
         domain_upper: vec3,  # m
         outlet_lower: wp.array(dtype=vec3),  # (O,) m, boxes that remove a centre entering them
         outlet_upper: wp.array(dtype=vec3),  # (O,) m
+        period_lower: vec3,  # m, where each periodic axis's period starts (read only when periodic)
+        period_length: vec3,  # m, its length (0: not periodic)
         # Walls now:
         gravity: wp.array(dtype=vec3),  # (1,) m/s^2 (an array: set_gravity changes it between steps)
         wall_speed: wp.array(dtype=scalar),  # (1,) m/s, the fastest a mesh point moves (moving_meshes)
@@ -79,6 +85,7 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
         velocities: wp.array(dtype=vec3),  # (N,) m/s
         angular_velocities: wp.array(dtype=vec3),  # (N,) rad/s
         orientations: wp.array(dtype=quat),  # (N,) unit quaternions
+        position_shift: wp.array(dtype=vec3),  # (N,) m, the periods each centre was wrapped by (periodic only)
         # Out:
         velocities_predicted: wp.array(dtype=vec3),  # (N,) m/s, written only when predicting
         angular_velocities_predicted: wp.array(dtype=vec3),  # (N,) rad/s
@@ -135,6 +142,12 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
                 velocities_predicted[i] = v + predict_dt * a
                 angular_velocities_predicted[i] = w + predict_dt * alpha
             x = positions[i] + drift_dt * v
+            if wp.static(periodic):
+                inside = wrap(x, period_lower, period_length)
+                crossed = x - inside  # whole periods, on the axes it left by (the unwrapped centre: x + shift)
+                if crossed[0] != zero or crossed[1] != zero or crossed[2] != zero:
+                    position_shift[i] = position_shift[i] + crossed
+                    x = inside
             positions[i] = x
             angle = wp.length(w) * drift_dt
             if angle > zero:
@@ -143,7 +156,10 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
                 orientations[i] = wp.normalize(dq * q)
             forces[i] = vec3(zero, zero, zero)
             torques[i] = vec3(zero, zero, zero)
-            if wp.length_sq(x - position_at_build[i]) > half_skin_sq:
+            moved = x - position_at_build[i]
+            if wp.static(periodic):
+                moved = nearest_image(moved, period_length)
+            if wp.length_sq(moved) > half_skin_sq:
                 status[dg.REBUILD] = 1
             if wp.static(moving_meshes):
                 # the poses are those of the previous step: a mesh point has moved up to wall_speed dt since
@@ -191,12 +207,12 @@ def launch_integrate(kernel, model, contacts, walls, state, status, span, kick_d
         num_planes=model.num_planes, num_walls=model.num_walls,
         domain_lower=model.domain_lower, domain_upper=model.domain_upper,
         outlet_lower=model.outlet_lower, outlet_upper=model.outlet_upper,
-        gravity=walls.gravity, wall_speed=walls.speed, wall_rotation=walls.rotation,
+        period_lower=model.period_lower, period_length=model.period_length, gravity=walls.gravity, wall_speed=walls.speed, wall_rotation=walls.rotation,
         wall_translation=walls.translation,
         kick_dt=s(kick_dt), drift_dt=s(drift_dt), predict_dt=s(predict_dt), half_skin_sq=s((0.5 * contacts.skin) ** 2),
         position_at_build=contacts.position_at_build, position_in_mesh=contacts.position_in_mesh,
         forces=state.forces, torques=state.torques, positions=state.positions, velocities=state.velocities,
         angular_velocities=state.angular_velocities, orientations=state.orientations,
-        velocities_predicted=state.velocities_predicted,
+        position_shift=state.position_shift, velocities_predicted=state.velocities_predicted,
         angular_velocities_predicted=state.angular_velocities_predicted,
         wall_force=force, wall_torque=torque, status=status, span=span))

@@ -12,6 +12,7 @@ import warp as wp
 from .precision import types
 
 from .cohesion import HELD, reach
+from .periodic import lengths as period_lengths
 from .geometry import SampledMotion
 from .materials import pair_parameters
 from .scene import Scene
@@ -32,6 +33,7 @@ class Features:
     wall_loads: bool = False  # the force passes add up the loads on the walls (Simulation(wall_loads=))
     tangential: str = "incremental"  # the tangential spring's form (physics/hertz_mindlin.py)
     sampled_walls: bool = False  # some wall follows a SampledMotion (its pose table in the pose stage)
+    periodic: bool = False  # some axis is periodic (Scene.set_periodic): nearest images and wraps
     frozen: bool = False  # some sphere is fixed (Scene.add_spheres(fixed=True)): 1/m = 0 marks it
     cohesion: str = ""  # the scene's cohesion model ("" none, "sjkr"; cohesion.py), where some pair is cohesive
 
@@ -161,11 +163,13 @@ def scene_features(scene: Scene, host: HostPairs, precision: str = "float32", da
         return Features(scalar=scalar, friction=friction, walls=len(scene.planes) > 0, damping=damping,
                         rolling=rolling if rolls else "", single_material=len(scene.materials) == 1, meshes=meshes,
                         moving_walls=moving, wall_loads=loads, tangential=tangential, sampled_walls=sampled,
-                        cohesion=cohesion, frozen=bool(np.any(scene.fixed)))
+                        cohesion=cohesion, frozen=bool(np.any(scene.fixed)),
+                        periodic=any(p is not None for p in scene.periodic))
     # the general kernels, for measuring what the specialisation saves
     return Features(scalar=scalar, friction=True, walls=True, damping=damping, rolling=rolling,
                     single_material=False, meshes=meshes, moving_walls=True, wall_loads=True, tangential=tangential,
-                    sampled_walls=sampled, cohesion=cohesion, frozen=bool(np.any(scene.fixed)))
+                    sampled_walls=sampled, cohesion=cohesion, frozen=bool(np.any(scene.fixed)),
+                    periodic=any(p is not None for p in scene.periodic))
 
 
 def scene_radius_range(scene: Scene) -> tuple[float, float]:
@@ -242,6 +246,10 @@ class Model:
         self.wall_constants = pair_constants_array(wall_rows, scalar, device, cohesion)
         pts = np.array([p.point for p in scene.planes]).reshape(-1, 3) if npl else np.zeros((1, 3))
         nrm = np.array([p.normal for p in scene.planes]).reshape(-1, 3) if npl else np.zeros((1, 3))
+        # the periodic axes: where each period starts and its length [m] (0, 0 on an axis that is not)
+        lower, length = period_lengths(scene.periodic)
+        self.period_lower_np, self.period_length_np = lower, length
+        self.period_lower, self.period_length = (vec3(*np.asarray(v, dtype=np_scalar)) for v in (lower, length))
         self.plane_point_body = arr(pts, vec3)  # (P,) m, where each plane passes at t = 0 (its body frame)
         self.plane_normal_body = arr(nrm, vec3)  # (P,) unit
         self._mesh_arrays(scene, arr, vec3)

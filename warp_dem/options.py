@@ -382,6 +382,16 @@ def _kept(restore, name: str):
     return restore.get(name) if isinstance(restore, Mapping) else getattr(restore, name, None)
 
 
+def check_periods(scene: Scene, cell: float) -> None:
+    """Each periodic axis must be longer than two neighbour cells (2 x (the largest diameter + the skin)),
+    so that a sphere meets at most one image of each other; a ValueError names the axis otherwise."""
+    for a, span in enumerate(scene.periodic):
+        if span is not None and span[1] - span[0] <= 2.0 * cell:
+            raise ValueError(f"set_periodic: {'xyz'[a]}=({span[0]:g}, {span[1]:g}) is {span[1] - span[0]:g} m long; "
+                             f"allowed: longer than 2 x (the largest diameter + the skin) = {2.0 * cell:g} m, so "
+                             "that a sphere meets one image of each other")
+
+
 def held_skin(skin: float, automatic: bool, host, features, r_max: float) -> float:
     """The skin where contacts hold apart (JKR): the list must keep a held pair until it ruptures, so the
     skin is at least 1.25 x the farthest rupture (cohesion.reach, R* = r_max / 2 between spheres, r_max on a
@@ -432,6 +442,7 @@ def resolve(scene: Scene, options: Options | None = None, *, restore=None, **key
     features = scene_features(scene, host, precision, o.damping, o.rolling, o.specialize, o.wall_loads,
                               o.tangential)
     skin = held_skin(skin, o.skin is None, host, features, r_max)
+    check_periods(scene, 2.0 * max(r_max, scene_radius_range(scene)[1]) + skin)
     radius_min, radius_max = (scene_radius_range(scene) if kept is None else (float(kept[0]), float(kept[1])))
     np_s = types(precision).numpy
     auto_dt, rayleigh = automatic_dt(host, design)

@@ -132,6 +132,15 @@ def make_inlet(lower, upper, radii, material_ids, fractions, rate, count, start,
                  ck.integer(f"{who}: seed", seed, 0))
 
 
+def _pair(name: str, value) -> tuple:
+    """``value`` as (lo, hi): a sequence of two numbers, or a TypeError naming ``name``."""
+    try:
+        lo, hi = value
+    except (TypeError, ValueError):
+        raise TypeError(f"{name}={value!r} must be (lo, hi), two numbers [m]") from None
+    return lo, hi
+
+
 @dataclass
 class Scene:
     """Spheres, walls (planes and meshes), inlets, outlets, a domain and gravity [m/s^2]. Built up with
@@ -152,6 +161,7 @@ class Scene:
     inlets: list = field(default_factory=list)  # warp_dem.inlets.Inlet, from add_inlet
     outlets: list = field(default_factory=list)  # (lower (3,), upper (3,)) [m] boxes, from add_outlet
     domain: tuple | None = None  # (lower (3,), upper (3,)) [m], from set_domain
+    periodic: tuple = (None, None, None)  # per axis: None, or (lo, hi) [m] of a periodic axis, from set_periodic
 
     def __post_init__(self):
         self.validate()
@@ -203,6 +213,17 @@ class Scene:
         for k, inlet in enumerate(self.inlets):
             if not isinstance(inlet, Inlet) or max(inlet.materials) >= len(self.materials):
                 raise TypeError(f"Scene: inlets[{k}] must be a warp_dem Inlet made by add_inlet")
+        self.periodic = tuple(self.periodic) if self.periodic is not None else (None, None, None)
+        if len(self.periodic) != 3:
+            raise ValueError(f"Scene: periodic={self.periodic!r} must be three axes, each None or (lo, hi) [m]")
+        for a, span in enumerate(self.periodic):
+            if span is None or not n:
+                continue
+            c = np.asarray(self.positions)[:, a]
+            out = np.flatnonzero((c < span[0]) | (c >= span[1]))
+            if out.size:
+                raise ValueError(f"Scene: positions[{out[0]}] = {c[out[0]]:g} m on the periodic axis {'xyz'[a]} is "
+                                 f"outside its period [{span[0]:g}, {span[1]:g}); allowed: lo <= x < hi")
         for k, box in enumerate(self.outlets + ([self.domain] if self.domain is not None else [])):
             lo, hi = (ck.vec3(f"Scene: outlets[{k}]", b) for b in box)
             if not (hi > lo).all():
@@ -366,6 +387,24 @@ class Scene:
                                       velocity, velocity_spread, seed, self.domain))
         return len(self.inlets) - 1
 
+    def set_periodic(self, x=None, y=None, z=None) -> None:
+        """Make axes periodic: ``x=(lo, hi)`` [m] and so on (None: not periodic). A sphere leaving at hi comes
+        back at lo, pairs interact with their nearest image (spheres of the same cell across a boundary
+        meet as they would in its middle), and ``sim.get("unwrapped_positions")`` keeps the way each sphere
+        went. Every sphere's centre must be inside [lo, hi) on each periodic axis, and the period longer than
+        four of the largest diameters (checked when a simulation is built, against the neighbour reach)."""
+        axes = []
+        for name, span in (("x", x), ("y", y), ("z", z)):
+            if span is None:
+                axes.append(None)
+                continue
+            lo, hi = (ck.real(f"set_periodic: {name}[{k}]", v) for k, v in enumerate(_pair(f"set_periodic: {name}", span)))
+            if not hi > lo:
+                raise ValueError(f"set_periodic: {name}=({lo:g}, {hi:g}): hi must exceed lo")
+            axes.append((lo, hi))
+        self.periodic = tuple(axes)
+        self.validate()
+
     def set_domain(self, lower, upper) -> None:
         """The box [lower, upper] [m] the run takes place in: a sphere whose centre leaves it is removed
         at the next check (``sim.removed`` lists it). Without a domain a sphere may fly anywhere."""
@@ -395,7 +434,7 @@ class Scene:
                                    materials=list(self.materials),
                                    planes=list(self.planes), meshes=list(self.meshes),
                                    wall_refs=list(self.wall_refs), inlets=list(self.inlets),
-                                   outlets=list(self.outlets))
+                                   outlets=list(self.outlets), periodic=tuple(self.periodic))
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned box around all spheres [m]."""

@@ -41,7 +41,7 @@ The layout (every table optional except what a run needs; ``examples/scenes/`` h
                where its transforms have time samples (usd_stage.load_usd_walls); with no top-level
                gravity, gravity is 9.81 m/s^2 along the stage's down axis (its upAxis)
     [[inlets]]   Scene.add_inlet's keys; material = "name" or [["name", fraction], ...]
-    [[outlets]]  lower, upper          [domain]  lower, upper
+    [[outlets]]  lower, upper          [domain]  lower, upper          [periodic]  x = [lo, hi], y, z
     [simulation] Options' fields (dt or accuracy, precision, device, ...)
     [run]        duration [s], fps, checkpoint_every [s]; [[run.events]] time, wall (name or id),
                  enabled, motion; or time, gravity
@@ -106,9 +106,9 @@ class RunSettings:
     sensors: list = field(default_factory=list)  # sensors.PlaneFlow / BoxContents, sampled at every check
 
 
-TOP = ("gravity", "materials", "spheres", "walls", "inlets", "outlets", "domain", "simulation", "run", "output",
-       "sensors")
-SCENE_TOP = TOP[:7]  # the scene's own tables: what a record holds
+TOP = ("gravity", "materials", "spheres", "walls", "inlets", "outlets", "domain", "periodic", "simulation", "run",
+       "output", "sensors")
+SCENE_TOP = TOP[:8]  # the scene's own tables: what a record holds
 MATERIAL_KEYS = tuple(f.name for f in dataclasses.fields(Material))
 MOTION_KEYS = tuple(f.name for f in dataclasses.fields(Motion))
 SAMPLED_KEYS = tuple(f.name for f in dataclasses.fields(SampledMotion))  # a motion table with times: a pose table
@@ -426,6 +426,8 @@ def _build(r: _Reader, doc: dict):
         _add_spheres(r, scene, f"spheres[{k}]", d, materials)
     if "domain" in doc:
         r.call("domain", scene.set_domain, *_box(r, "domain", doc["domain"]))
+    if "periodic" in doc:  # x = [lo, hi], and so on: the periodic axes
+        r.call("periodic", scene.set_periodic, **r.table("periodic", doc["periodic"], ("x", "y", "z")))
     for k, d in enumerate(r.tables("inlets", doc.get("inlets", []))):
         _add_inlet(r, scene, f"inlets[{k}]", d, materials)
     for k, d in enumerate(r.tables("outlets", doc.get("outlets", []))):
@@ -569,6 +571,8 @@ def _scene_doc(scene: Scene, link) -> tuple[dict, dict]:
     doc["spheres"] = [dict((link("spheres"),))]
     if scene.domain is not None:
         doc["domain"] = {"lower": scene.domain[0], "upper": scene.domain[1]}
+    if any(p is not None for p in scene.periodic):
+        doc["periodic"] = {axis: list(p) for axis, p in zip("xyz", scene.periodic) if p is not None}
     doc["inlets"] = []
     for inlet in scene.inlets:
         d = {"lower": inlet.lower, "upper": inlet.upper, "radii": _radii_dict(inlet.radii),

@@ -30,7 +30,7 @@ class Stages:
         predicted = plan.integrator == "verlet_predicted"
         span = make_span(f.vec3)() if span is None else span  # empty: the plain kernels read none of it
         kick = make_integrate_kernel(f.scalar, f.rotation, predicted, model.leaving, f.meshes and f.moving_walls,
-                                     threaded=threaded, frozen=f.frozen)
+                                     threaded=threaded, frozen=f.frozen, periodic=f.periodic)
 
         def kick_drift(kick_dt, drift_dt):
             return launch_integrate(kick, model, contacts, walls, state, status, span, kick_dt, drift_dt,
@@ -50,7 +50,7 @@ class Stages:
         self.cell_sort = launch_cell_sort(make_cell_kernel(f.scalar, threaded=threaded), model, contacts, state,
                                           status, span)
         self.lists = [launch_list_build(make_build_kernel(f.scalar, f.friction, f.rolling_history, threaded=threaded,
-                                                        held=f.cohesion in HELD),
+                                                        held=f.cohesion in HELD, periodic=f.periodic),
                                         model, contacts, state, status, span)]
         if f.meshes:  # the mesh broad phase, at each list build
             self.lists.append(launch_mesh_candidates(make_candidates_kernel(f.scalar, f.moving_walls,

@@ -13,7 +13,7 @@ from .scene import Scene
 
 #: what ``Simulation.set`` writes and ``Simulation.get`` reads
 SETTABLE = ("positions", "velocities", "angular_velocities")
-GETTABLE = SETTABLE + ("orientations", "forces", "torques", "radii", "material", "fixed")
+GETTABLE = SETTABLE + ("orientations", "forces", "torques", "radii", "material", "fixed", "unwrapped_positions")
 
 
 class State:
@@ -46,6 +46,9 @@ class State:
         self.orientations = wp.array(q, dtype=f.quat, device=dev)  # unit quaternions (x, y, z, w)
         self.forces = wp.zeros(n, dtype=f.vec3, device=dev)  # N, contact forces (gravity is added when integrating)
         self.torques = wp.zeros(n, dtype=f.vec3, device=dev)  # N m
+        # (N,) m: the whole periods each centre has been wrapped by (periodic scenes; length 1 otherwise), so
+        # the unwrapped centre is positions + position_shift
+        self.position_shift = wp.zeros(n if f.periodic else 1, dtype=f.vec3, device=dev)
         # predicted full-step velocities the dashpots see ("verlet_predicted" only; length 1 otherwise): at
         # t = 0 the initial velocities
         self.velocities_predicted = (wp.array(rows(scene.velocities), dtype=f.vec3, device=dev) if predicted
@@ -56,6 +59,8 @@ class State:
     def _arrays(self):
         arrays = [self.positions, self.velocities, self.angular_velocities, self.orientations, self.forces,
                   self.torques, self.particle_id]
+        if len(self.position_shift) == len(self.positions):
+            arrays.append(self.position_shift)
         if len(self.velocities_predicted) == len(self.positions):
             arrays += [self.velocities_predicted, self.angular_velocities_predicted]
         return arrays
@@ -74,7 +79,8 @@ class State:
         q[:, 3] = 1.0
         values = {"positions": positions, "velocities": velocities, "angular_velocities": angular_velocities,
                   "orientations": q, "forces": np.zeros((n, 3)), "torques": np.zeros((n, 3)),
-                  "velocities_predicted": velocities, "angular_velocities_predicted": angular_velocities}
+                  "velocities_predicted": velocities, "angular_velocities_predicted": angular_velocities,
+                  "position_shift": np.zeros((n, 3))}
         for name, v in values.items():
             a = getattr(self, name)
             if len(a) == len(self.positions):
@@ -104,6 +110,9 @@ class State:
             return model.material_np[rows].astype(np.int64)
         if name == "fixed":
             return model.fixed_np[rows].copy()
+        if name == "unwrapped_positions":  # (periodic: positions plus the periods crossed; otherwise positions)
+            x = self.positions.numpy()[rows]
+            return x + self.position_shift.numpy()[rows] if len(self.position_shift) == len(self.positions) else x
         return getattr(self, name).numpy()[rows]
 
     def set_by_id(self, name: str, values, active: int) -> np.ndarray:

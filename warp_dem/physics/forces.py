@@ -13,6 +13,7 @@ import warp as wp
 
 from .. import diagnostics as dg
 from ..cohesion import HELD
+from ..periodic import make_nearest_image
 from ..model import Features
 from .constants import contact_geometry_struct
 from .cohesion_law import make_release
@@ -75,6 +76,8 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
     held = features.cohesion in HELD  # a contact holds apart until it ruptures (JKR): a bond flag per slot
     release = make_release(scalar, features.cohesion or "jkr")
     frozen = features.frozen
+    periodic = features.periodic
+    nearest_image = make_nearest_image(vec3)
     contact_law = make_contact_law(scalar, friction, features.damping, features.tangential, features.cohesion)
     geometry = contact_geometry_struct(scalar, features.cohesion)
     rolling = bool(features.rolling)
@@ -92,6 +95,7 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
         particle_material: wp.array(dtype=wp.int32),  # (N,)
         pair_constants: wp.array(dtype=pvec),  # (M*M,) PairConstants of each pair of materials
         num_materials: int,
+        period_length: vec3,  # m, each periodic axis's length (0: not periodic; read only when periodic)
         # Plan:
         damping_reference_speed: scalar,  # m/s, reference speed of the viscous damping form
         dt: scalar,  # s
@@ -134,6 +138,8 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
         for k in range(wp.min(neighbor_count[i], neighbor_slots)):
             j = neighbor_partner[base + k]
             d = positions[j] - x
+            if wp.static(periodic):  # the nearest image of j
+                d = nearest_image(d, period_length)
             rj = particle_radius[j]
             reach = ri + rj
             dist_sq = wp.length_sq(d)
@@ -247,7 +253,7 @@ def launch_pair_forces(kernel, model, plan, contacts, state, status, span) -> wp
     return bind(kernel, model.particle_slots, model.device, dict(
         particle_radius=model.particle_radius, particle_mass=model.particle_mass,
         particle_inv_mass=model.particle_inv_mass, particle_material=model.particle_material, pair_constants=model.pair_constants,
-        num_materials=model.num_materials,
+        num_materials=model.num_materials, period_length=model.period_length,
         damping_reference_speed=s(plan.damping_reference_speed), dt=s(plan.dt), max_overlap=s(plan.max_overlap),
         positions=state.positions, velocities=state.velocities, angular_velocities=state.angular_velocities,
         velocities_predicted=state.velocities_predicted,
