@@ -92,3 +92,43 @@ def test_bad_periods_are_named():
     s.set_periodic(x=(0.0, 0.0045))  # (2 x (2 mm + the 0.4 mm skin) = 4.8 mm is the least)
     with pytest.raises(ValueError, match=r"set_periodic: x=\(0, 0.0045\) is 0.0045 m long; allowed: longer than 2 x"):
         wd.Simulation(s, device=DEVICE)
+
+
+def test_the_cell_stress_is_the_pairs_virial_and_the_kinetic_part():
+    """Frictionless elastic spheres on a lattice squeezed by 1 % overlap in a periodic cell: the contact
+    stress equals (1/V) sum k_n delta^(3/2) |d| n (x) n over the touching nearest-image pairs (float64
+    NumPy); and a gas (no contact) has the kinetic stress sum m u (x) u / V alone."""
+    smooth = wd.Material(2500.0, 5e6, 0.3, 1.0, 0.0)
+    n, spacing = 6, 2 * R * 0.99
+    side = n * spacing
+    g = (np.arange(n) + 0.5) * spacing
+    x = np.array([[a, b, c] for a in g for b in g for c in g])
+    s = wd.Scene(gravity=(0.0, 0.0, 0.0))
+    s.add_spheres(x, R, smooth)
+    s.set_periodic(x=(0.0, side), y=(0.0, side), z=(0.0, side))
+    sim = wd.Simulation(s, device=DEVICE, precision="float64")
+    pairs = sim.touching_pairs()
+    d = nearest_image_np(x[pairs[:, 1]] - x[pairs[:, 0]], np.full(3, side))
+    dist = np.linalg.norm(d, axis=1)
+    e_star = 5e6 / (2 * (1 - 0.09))
+    f = 4.0 / 3.0 * e_star * np.sqrt(R / 2) * (2 * R - dist) ** 1.5
+    ref = np.einsum("p,pi,pj->ij", f / dist, d, d) / side**3
+    assert len(pairs) == 3 * n**3  # six neighbours each
+    assert np.allclose(sim.stress(), ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max())
+    assert ref[0, 0] > 0 and abs(ref[0, 1]) < 1e-9 * ref[0, 0]
+    gas = wd.Scene(gravity=(0.0, 0.0, 0.0))
+    gas.add_spheres(x[::7] * 1.0, 0.3 * R, smooth, velocities=np.random.default_rng(1).normal(0, 0.1, (len(x[::7]), 3)))
+    gas.set_periodic(x=(0.0, side), y=(0.0, side), z=(0.0, side))
+    sim = wd.Simulation(gas, device=DEVICE, precision="float64")
+    m = 4.0 / 3.0 * np.pi * (0.3 * R) ** 3 * 2500.0
+    u = sim.get("velocities") - sim.get("velocities").mean(0)
+    assert np.allclose(sim.stress(), m * u.T @ u / side**3, rtol=1e-12)
+    with pytest.raises(ValueError, match="stress: volume=None needs all three axes periodic"):
+        _pair_sim_xy().stress()
+
+
+def _pair_sim_xy():
+    s = wd.Scene(gravity=(0.0, 0.0, 0.0))
+    s.add_spheres(np.array([[0.005, 0.005, 0.0]]), R, GRAIN)
+    s.set_periodic(x=(0.0, L), y=(0.0, L))
+    return wd.Simulation(s, device=DEVICE)

@@ -230,6 +230,31 @@ class Simulation:
         last force pass, radii [m], material (index into ``scene.materials``), fixed (bool: frozen)."""
         return self.state.by_id(name, self.model, self.population.active)
 
+    def stress(self, volume: float | None = None) -> np.ndarray:
+        """The mean stress tensor [Pa] of a periodic cell, (3, 3), compression positive: (1/V) (sum over
+        touching pairs of F_j (x) (x_j - x_i), the force on j and the nearest image's branch vector, plus the
+        sum over spheres of m u (x) u, u the velocity less the mass-weighted mean), the contact part from
+        the last force pass. Walls' contacts are not in it (a fully periodic cell has none; frozen spheres
+        are spheres). ``volume`` [m^3]: the cell's (default: the product of the periods, where all three axes
+        are periodic). So mu = -sigma_xz / sigma_zz and the pressure is trace / 3."""
+        m = self.model
+        if not m.features.periodic:
+            raise ValueError("stress: the scene has no periodic axis (Scene.set_periodic); the cell's stress needs one")
+        length = m.period_length_np
+        if volume is None:
+            if not (length > 0).all():
+                raise ValueError(f"stress: volume=None needs all three axes periodic (periods {length.tolist()} m); "
+                                 "allowed: the cell's volume [m^3] > 0")
+            volume = float(np.prod(length))
+        volume = ck.real("stress: volume", volume, 0.0, lo_open=True, allowed="> 0 m^3")
+        a = self.population.active
+        contact = self.state.contact_stress.numpy()[:a].astype(np.float64).sum(0)
+        mass = m.mass_np[:a] * ~m.fixed_np[:a]  # (frozen spheres carry no kinetic stress)
+        v = self.state.velocities.numpy()[:a].astype(np.float64)
+        u = v - (mass[:, None] * v).sum(0) / max(mass.sum(), 1e-300)
+        kinetic = np.einsum("i,ij,ik->jk", mass, u, u)
+        return (contact + kinetic) / volume
+
     def fixed_load(self) -> tuple[np.ndarray, np.ndarray]:
         """(force [N], torque [N m] about the origin) of the last force pass on the frozen spheres
         (``add_spheres(fixed=True)``), summed in float64: what the flow and the walls lean on a rough base

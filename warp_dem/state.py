@@ -49,6 +49,10 @@ class State:
         # (N,) m: the whole periods each centre has been wrapped by (periodic scenes; length 1 otherwise), so
         # the unwrapped centre is positions + position_shift
         self.position_shift = wp.zeros(n if f.periodic else 1, dtype=f.vec3, device=dev)
+        # (N,) N m: each sphere's pairs' sum of F_on_partner (x) branch vector, written by the pair pass in a
+        # periodic scene (Simulation.stress; length 1 otherwise)
+        self.contact_stress = wp.zeros(n if f.periodic else 1, dtype=wp.types.matrix(shape=(3, 3), dtype=f.scalar),
+                                       device=dev)
         # predicted full-step velocities the dashpots see ("verlet_predicted" only; length 1 otherwise): at
         # t = 0 the initial velocities
         self.velocities_predicted = (wp.array(rows(scene.velocities), dtype=f.vec3, device=dev) if predicted
@@ -60,7 +64,7 @@ class State:
         arrays = [self.positions, self.velocities, self.angular_velocities, self.orientations, self.forces,
                   self.torques, self.particle_id]
         if len(self.position_shift) == len(self.positions):
-            arrays.append(self.position_shift)
+            arrays += [self.position_shift, self.contact_stress]
         if len(self.velocities_predicted) == len(self.positions):
             arrays += [self.velocities_predicted, self.angular_velocities_predicted]
         return arrays

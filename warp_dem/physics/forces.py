@@ -78,6 +78,8 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
     frozen = features.frozen
     periodic = features.periodic
     nearest_image = make_nearest_image(vec3)
+    stressed = features.periodic  # a periodic cell sums each sphere's share of the contact stress (sim.stress)
+    mat33 = wp.types.matrix(shape=(3, 3), dtype=scalar)
     contact_law = make_contact_law(scalar, friction, features.damping, features.tangential, features.cohesion)
     geometry = contact_geometry_struct(scalar, features.cohesion)
     rolling = bool(features.rolling)
@@ -116,6 +118,7 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
         # Out:
         forces: wp.array(dtype=vec3),  # (N,) N, accumulated
         torques: wp.array(dtype=vec3),  # (N,) N m, accumulated
+        contact_stress: wp.array(dtype=mat33),  # (N,) N m: sum over i's pairs of F_on_j (x) (x_j - x_i) (periodic)
         status: wp.array(dtype=wp.int32),  # (SIZE,) in/out: [ACTIVE] read, overlaps raised
         span: Span,
     ):
@@ -133,6 +136,7 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
         c = pair_constants[0]  # the only row of a one-material scene
         f_i = vec3(zero, zero, zero)
         t_i = vec3(zero, zero, zero)
+        s_i = mat33()
         base = i * neighbor_slots
         last = int(-1)  # the last partner in contact (threaded: where this thread's reactions reach)
         for k in range(wp.min(neighbor_count[i], neighbor_slots)):
@@ -219,6 +223,8 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
                 contact_history[base + k] = xi
             f = f_t - f_n * n
             f_i = f_i + f
+            if wp.static(stressed):  # the force on j times the branch vector to j: compressive > 0
+                s_i = s_i + wp.outer(-f, d)
             react(forces, span.reaction_force, span, j, -f)
             if wp.static(friction):
                 tn = wp.cross(n, f_t)
@@ -240,6 +246,8 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
         wp.atomic_add(forces, i, f_i)
         if wp.static(friction or rolling):
             wp.atomic_add(torques, i, t_i)
+        if wp.static(stressed):
+            contact_stress[i] = s_i
         if wp.static(threaded):
             if last >= span.ranges[2 * span.thread + 1]:  # the kicks fold this thread's buffer up to here
                 wp.atomic_max(span.reacted, span.thread, last + 1)
@@ -260,4 +268,4 @@ def launch_pair_forces(kernel, model, plan, contacts, state, status, span) -> wp
         angular_velocities_predicted=state.angular_velocities_predicted,
         neighbor_count=c.neighbor_count, neighbor_partner=c.neighbor_partner, neighbor_slots=c.neighbor_slots,
         contact_history=c.contact_history, contact_rolling=c.contact_rolling, contact_bond=c.contact_bond,
-        forces=state.forces, torques=state.torques, status=status, span=span))
+        forces=state.forces, torques=state.torques, contact_stress=state.contact_stress, status=status, span=span))
