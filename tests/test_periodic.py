@@ -132,3 +132,35 @@ def _pair_sim_xy():
     s.add_spheres(np.array([[0.005, 0.005, 0.0]]), R, GRAIN)
     s.set_periodic(x=(0.0, L), y=(0.0, L))
     return wd.Simulation(s, device=DEVICE)
+
+
+def test_a_periodic_box_on_two_threads_keeps_its_bits_and_its_momentum():
+    runs = []
+    for _ in range(2):
+        s = wd.Scene(gravity=(0.0, 0.0, 0.0))
+        s.add_box_fill((0.0, 0.0, 0.0), (L, L, L), GRAIN, radii=R, count=250, seed=5)
+        s.velocities[:] = np.random.default_rng(2).normal(0.0, 0.1, s.velocities.shape)
+        s.set_periodic(x=(0.0, L), y=(0.0, L), z=(0.0, L))
+        sim = wd.Simulation(s, device=DEVICE, precision="float64", threads=2)
+        p0 = sim.get("velocities").sum(0)
+        sim.step(3000)
+        assert np.abs(sim.get("velocities").sum(0) - p0).max() < 1e-13 * np.abs(sim.get("velocities")).sum()
+        runs.append(sim.get("unwrapped_positions"))
+    assert np.array_equal(runs[0], runs[1])
+
+
+def test_an_inlet_feeds_a_periodic_cell_with_sticky_frozen_company():
+    """Periodic axes beside an inlet, a plane, frozen spheres and cohesion: all compiled together, run."""
+    sticky = wd.Material(2500.0, 5e6, 0.3, 0.5, 0.5, cohesion=wd.SJKR(1e4))
+    s = wd.Scene(gravity=(0.0, 0.0, -9.81))
+    s.add_plane((0, 0, 0), (0, 0, 1))
+    s.add_spheres(np.array([[0.005, 0.005, R], [0.015, 0.015, R]]), R, sticky, fixed=True)
+    s.add_inlet((0.002, 0.002, 0.01), (0.018, 0.018, 0.015), R, sticky, rate=1000.0, start=0.0, stop=0.05)
+    s.set_periodic(x=(0.0, L), y=(0.0, L))
+    sim = wd.Simulation(s, device=DEVICE, capacity=200)
+    f = sim.model.features
+    assert f.periodic and f.frozen and f.cohesion == "sjkr"
+    sim.step(8000)
+    x = sim.get("positions")
+    assert sim.num_active > 40 and ((x[:, :2] >= 0.0) & (x[:, :2] < L)).all()
+    assert np.array_equal(x[sim.get("fixed")], np.array([[0.005, 0.005, R], [0.015, 0.015, R]], dtype=x.dtype))
