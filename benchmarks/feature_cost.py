@@ -2,14 +2,17 @@
 one sitting.
 
     python benchmarks/feature_cost.py [--particles 10000] [--steps 3000] [--rounds 3]
-                                      [--feature cohesion|jkr|bridge|frozen] [--threads 1] [--out cost.json]
+                                      [--feature cohesion|jkr|bridge|frozen|periodic] [--threads 1]
+                                      [--out cost.json]
 
 ``cohesion``: the pour's material (and so its walls, rigid) with ``cohesion=wd.SJKR(k)``, k = 1e3 J/m^3,
 weak enough that the pour runs as the dry one does while every contact pays for the pull's area and the
 net normal force. ``jkr``: ``wd.JKR(w)``, w = 1e-4 J/m^2 (every contact solves for JKR's contact radius,
 twice with friction, and the list carries a bond flag per pair). ``bridge``: ``wd.LiquidBridge``, 1e-4 of a
 sphere's volume, gamma = 1e-4 N/m, mu = 1e-6 Pa s (the capillary and lubrication forces, the bond flags,
-pairs held apart). ``frozen``: the pour's first
+pairs held apart). ``periodic``: the pour's four side walls taken away and x and y made periodic over the
+lattice (nearest images in the list and the pair pass, the walks across the boundaries, the wraps), so
+it measures a periodic cell against the walled box. ``frozen``: the pour's first
 sphere (a corner of the lattice's bottom layer) frozen, so the integrator and the pair pass carry the
 frozen checks for every sphere. Both copies are built and stepped 30 steps (lists built, graphs captured),
 then each round times ``--steps`` steps of one, then of the other (ABBA order). Prints each run's
@@ -25,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 import warp_dem as wd
-from warp_dem.scenes.pour import POUR_DT, POUR_RADIUS, benchmark_scene, pour_lattice
+from warp_dem.scenes.pour import POUR_DT, POUR_RADIUS, POUR_SPACING, benchmark_scene, pour_lattice
 
 
 #: each cohesion model, weak (the module docstring)
@@ -40,6 +43,11 @@ def scene(lattice, feature: str | None):
         s.materials = [sticky[id(m)] for m in s.materials]
         s.planes = [dataclasses.replace(p, material=sticky[id(p.material)]) if p.material is not None else p
                     for p in s.planes]
+    elif feature == "periodic":
+        lx, ly = lattice[0] * POUR_SPACING, lattice[1] * POUR_SPACING
+        s.planes = s.planes[:1]  # the floor (the side walls go)
+        s.wall_refs = [("plane", 0)]
+        s.set_periodic(x=(0.0, lx), y=(0.0, ly))
     elif feature == "frozen":
         fixed = np.zeros(s.num_spheres, dtype=bool)
         fixed[0] = True
@@ -67,7 +75,7 @@ def main():
     p.add_argument("--particles", type=int, default=10_000)
     p.add_argument("--steps", type=int, default=3000, help="steps a timed run")
     p.add_argument("--rounds", type=int, default=3)
-    p.add_argument("--feature", choices=["cohesion", "jkr", "bridge", "frozen"], default="cohesion")
+    p.add_argument("--feature", choices=["cohesion", "jkr", "bridge", "frozen", "periodic"], default="cohesion")
     p.add_argument("--threads", type=int, default=1, help="threads of both runs [1]: a named count is kept")
     p.add_argument("--out", type=Path, default=None, help="write every run as JSON")
     a = p.parse_args()
@@ -76,7 +84,8 @@ def main():
     sims = {name: build(lattice, a.threads, kind) for kind, name in names.items()}
     compiled = sims[names[a.feature]].model.features
     kinds = {"cohesion": "sjkr", "jkr": "jkr", "bridge": "bridge"}
-    assert (compiled.cohesion == kinds[a.feature]) if a.feature in kinds else compiled.frozen, compiled
+    assert ((compiled.cohesion == kinds[a.feature]) if a.feature in kinds
+            else getattr(compiled, a.feature)), compiled
     runs = {name: [] for name in sims}
     for r in range(a.rounds):
         order = list(sims) if r % 2 == 0 else list(sims)[::-1]  # ABBA: neither always goes first

@@ -145,7 +145,7 @@ def test_sensor_cost(tmp_path):
     assert [r["steps"] for r in runs["one plane_flow"]] == [20, 20] and runs["no sensor"][0]["particles"] == 207
 
 
-@pytest.mark.parametrize("feature", ["cohesion", "jkr", "bridge", "frozen"])
+@pytest.mark.parametrize("feature", ["cohesion", "jkr", "bridge", "frozen", "periodic"])
 def test_feature_cost(tmp_path, feature):
     out = run("feature_cost.py", "--particles", 200, "--steps", 20, "--rounds", 2, "--feature", feature,
               "--out", tmp_path / "c.json", cwd=tmp_path)
