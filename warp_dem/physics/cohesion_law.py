@@ -10,6 +10,7 @@ import warp as wp
 # float64 constants of the laws (a literal product in a kernel would be worked out in float32)
 PI, TWO_PI, THREE_PI, SIX_PI, EIGHT_PI, THIRD = (math.pi, 2.0 * math.pi, 3.0 * math.pi, 6.0 * math.pi, 8.0 * math.pi,
                                                 1.0 / 3.0)
+HALF_PI = 0.5 * math.pi
 
 
 @functools.cache
@@ -18,14 +19,17 @@ def make_jkr_radius(scalar=wp.float32):
     overlap delta (> delta_c, may be negative), the stable root of delta = a^2/R* - sqrt(2 pi w a / E*)
     (warp_dem/cohesion.py). In x = sqrt(a) it is the quartic x^4 - c R* x - R* delta = 0, c = sqrt(2 pi w /
     E*), convex for x > 0: Newton from x0 = (c R*)^(1/3) + (R* |delta|)^(1/4), which lies right of the root
-    ((p + q)^3 - p^3 >= q^3 makes f(x0) >= 0), falls to it without overshoot; it stops once a step no longer
-    lowers x (round-off), at most 60 steps (near delta_c, a double root, it converges linearly)."""
+    ((p + q)^3 - p^3 >= q^3 makes f(x0) >= 0), falls to it without overshoot; it stops once a step is below
+    1e-6 of x in float32 (1e-8 in float64: the quadratic convergence leaves an error of about its square),
+    or no longer lowers x (round-off), at most 60 steps (near delta_c, a double root, it converges linearly).
+    Five to seven steps from delta = 0 to deep compression."""
+    tol = 1e-6 if scalar == wp.float32 else 1e-8
 
     @wp.func
     def jkr_radius(overlap: scalar, r_eff: scalar, youngs: scalar, adhesion: scalar):
         c = wp.sqrt(scalar(TWO_PI) * adhesion / youngs)
         cr = c * r_eff
-        x = wp.pow(cr, scalar(THIRD)) + wp.pow(r_eff * wp.abs(overlap), scalar(0.25))
+        x = wp.pow(cr, scalar(THIRD)) + wp.sqrt(wp.sqrt(r_eff * wp.abs(overlap)))
         for _ in range(60):
             x2 = x * x
             slope = scalar(4.0) * x2 * x - cr
@@ -35,6 +39,8 @@ def make_jkr_radius(scalar=wp.float32):
             if step <= scalar(0.0):
                 break
             x = x - step
+            if step < scalar(tol) * x:
+                break
         return x * x
 
     return jkr_radius

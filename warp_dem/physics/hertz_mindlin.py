@@ -46,7 +46,7 @@ import warp as wp
 
 from ..precision import types
 
-from .cohesion_law import EIGHT_PI, THREE_PI, make_bridge_pull, make_jkr_radius
+from .cohesion_law import EIGHT_PI, HALF_PI, THREE_PI, make_bridge_pull, make_jkr_radius
 
 #: the forms of the tangential spring (see the module docstring)
 TANGENTIAL = ("incremental", "total")
@@ -156,8 +156,11 @@ def _make_pair_law(scalar=wp.float32, friction: bool = True, damping: str = "res
                 # k_t(delta_old)/k_t(delta), sqrt(delta_old/delta) for Hertz; unloading: xi kept (the clamp
                 # gives 1), branch-free
                 if wp.static(jkr):
-                    scale = scale * wp.clamp(jkr_radius(overlap - rate * dt, r_eff, youngs, adhesion) / a, zero,
-                                             scalar(1.0))
+                    # a(delta_old) to first order, a - rate dt / (d delta / da), d delta / da = 2 a / R* -
+                    # sqrt(pi w / (2 E* a)) (> 0 on the stable branch); any estimate keeps the factor <= 1
+                    slope = scalar(2.0) * a / r_eff - wp.sqrt(scalar(HALF_PI) * adhesion / (youngs * a))
+                    a_old = a - rate * dt / wp.max(slope, scalar(1.0e-30))
+                    scale = scale * wp.clamp(a_old / a, zero, scalar(1.0))
                 else:
                     scale = scale * wp.sqrt(wp.clamp(scalar(1.0) - rate * dt / overlap, zero, scalar(1.0)))
             xi_p = xi_p * scale

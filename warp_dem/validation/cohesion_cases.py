@@ -162,7 +162,7 @@ def jkr_cycle(precision: str = "float64", quick: bool = False):
     d_c, f_c = jkr_rupture(W_ADHESION, youngs, r_eff), jkr_pull_off(W_ADHESION, r_eff)
     a0 = (9.0 * math.pi * W_ADHESION * r_eff**2 / (2.0 * youngs)) ** (1.0 / 3.0)
     d_max = 2.0 * a0**2 / (3.0 * r_eff)  # twice the unloaded contact's overlap
-    dt, speed = 1e-7, 2e-2 if quick else 2e-3  # m/s: a step moves 2e-9 (2e-10) m, 5e-4 (5e-5) of |delta_c|
+    dt, speed = 1e-7, 2e-2 if quick else 5e-3  # m/s: a step moves 2e-9 (5e-10) m, 5e-4 (1.2e-4) of |delta_c|
     s = Scene(gravity=(0.0, 0.0, 0.0))
     s.add_spheres(np.array([[0.0, 0.0, 0.0]]), R1, m, fixed=True)
     gap = 0.05 * abs(d_c)
