@@ -156,10 +156,10 @@ def make_integrate_kernel(scalar, rotation: bool = True, predict: bool = False, 
                 orientations[i] = wp.normalize(dq * q)
             forces[i] = vec3(zero, zero, zero)
             torques[i] = vec3(zero, zero, zero)
-            moved = x - position_at_build[i]
+            travel = x - position_at_build[i]
             if wp.static(periodic):
-                moved = nearest_image(moved, period_length)
-            if wp.length_sq(moved) > half_skin_sq:
+                travel = nearest_image(travel, period_length)
+            if wp.length_sq(travel) > half_skin_sq:
                 status[dg.REBUILD] = 1
             if wp.static(moving_meshes):
                 # the poses are those of the previous step: a mesh point has moved up to wall_speed dt since
