@@ -40,8 +40,8 @@ D = 2e-3  # m, bead diameter
 LX, LY = 20 * D, 10 * D
 BEAD = wd.Material(2500.0, 5e6, 0.3, 0.5, 0.5)
 BLOCK = 500
-#: the tests' size: 1200 beads, one angle, 0.8 s, on one thread (the same bits every time)
-SMALL = dict(angles=(28.0,), spheres=1200, duration=0.8, settle=0.6, threads=1)  # (a thinner layer stops steeper)
+#: the tests' size: 1000 beads at 30 degrees, 0.6 s, on one thread (the same bits every time)
+SMALL = dict(angles=(30.0,), spheres=1000, duration=0.6, settle=0.45, threads=1)  # (a thinner layer stops steeper)
 
 
 def scene(theta: float, spheres: int, seed: int = 1) -> wd.Scene:

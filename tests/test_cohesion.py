@@ -378,3 +378,11 @@ def test_a_wet_bed_on_two_threads_keeps_its_bits_from_run_to_run():
         runs.append(sim.get("positions"))
         assert (sim.contacts.contact_bond.numpy() != 0).any()
     assert np.array_equal(runs[0], runs[1])
+
+
+def test_the_contact_network_refuses_what_it_does_not_evaluate():
+    from warp_dem.analysis.network import contact_network
+
+    sim = wd.Simulation(_sticky_scene(), device=DEVICE)
+    with pytest.raises(ValueError, match="contact_network: the scene has cohesion"):
+        contact_network(sim)

@@ -1,5 +1,5 @@
-"""The periodic chute example, run small (loaded with ``runpy.run_path``, checked by its own ``check``), and its
-scene file read back."""
+"""The periodic chute example, run small (loaded with ``runpy.run_path``, checked by its own ``check``), its
+scene file read back, and the new scene files (chute, cohesive drum) run by ``warp-dem run``."""
 
 import runpy
 from pathlib import Path
@@ -30,3 +30,13 @@ def test_the_chute_scene_file_is_the_example_s_scene():
     assert scene.periodic == made.periodic and np.allclose(scene.gravity, made.gravity, rtol=1e-15)
     assert scene.fixed.sum() == made.fixed.sum() > 0
     assert np.array_equal(scene.positions, made.positions)
+
+
+@pytest.mark.parametrize("name", ["chute", "drum_cohesive"])
+def test_the_new_scene_files_run_from_the_command_line(tmp_path, name):
+    from warp_dem.cli import main
+
+    out = tmp_path / f"{name}.usdc"
+    assert main(["run", str(EXAMPLES / "scenes" / f"{name}.toml"), "--duration", "0.002", "--fps", "1000",
+                 "--out", str(out), "--quiet"]) == 0
+    assert out.exists()

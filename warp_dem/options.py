@@ -442,7 +442,7 @@ def resolve(scene: Scene, options: Options | None = None, *, restore=None, **key
     features = scene_features(scene, host, precision, o.damping, o.rolling, o.specialize, o.wall_loads,
                               o.tangential)
     skin = held_skin(skin, o.skin is None, host, features, r_max)
-    check_periods(scene, 2.0 * max(r_max, scene_radius_range(scene)[1]) + skin)
+    check_periods(scene, 2.0 * r_max + skin)
     radius_min, radius_max = (scene_radius_range(scene) if kept is None else (float(kept[0]), float(kept[1])))
     np_s = types(precision).numpy
     auto_dt, rayleigh = automatic_dt(host, design)

@@ -440,6 +440,11 @@ def contact_network(sim, walls: bool = True, dashpots: str = "auto") -> ContactN
     docstring), "current" (v(t), e.g. after ``sim.set("positions", ...)``) or "half_step"."""
     m, st, c = sim.model, sim.state, sim.contacts
     f = m.features
+    unknown = [name for name, on in (("cohesion", bool(f.cohesion)), ("periodic axes", f.periodic),
+                                     ("frozen spheres", f.frozen)) if on]
+    if unknown:  # (the network evaluates the dry law between non-periodic, free spheres)
+        raise ValueError(f"contact_network: the scene has {', '.join(unknown)}, which the contact network does not "
+                         "evaluate yet; allowed: scenes without them")
     scalar, vec3 = f.scalar, f.vec3
     precision = types(scalar).name
     dev = m.device
