@@ -178,6 +178,9 @@ def test_a_sticky_run_resumes_bit_for_bit_and_runs_on_two_threads(tmp_path):
     two = wd.Simulation(_sticky_scene(), device=DEVICE, threads=2)
     two.step(3000)
     assert np.abs(two.get("positions") - sim.get("positions")).max() < 1e-4  # the same bed, within its chaos
+    again = wd.Simulation(_sticky_scene(), device=DEVICE, threads=2)
+    again.step(3000)
+    assert np.array_equal(again.get("positions"), two.get("positions"))  # two threads: the same bits each time
 
 
 def test_set_material_changes_the_strength_and_refuses_to_add_a_model():

@@ -54,6 +54,12 @@ def test_a_sphere_bounces_off_a_frozen_one_as_off_a_wall():
         sim.step(30_000)
         assert sim.get("velocities")[1, 2] / 0.2 == pytest.approx(e, rel=3e-3)
         assert not sim.get("velocities")[0].any()
+        wall = wd.Scene(gravity=(0.0, 0.0, 0.0))  # the same impact on a plane: the same e to 1e-3
+        wall.add_plane((0.0, 0.0, R), (0.0, 0.0, 1.0))
+        wall.add_spheres(np.array([[0.0, 0.0, 2 * R + 1e-5]]), R, m, velocities=np.array([[0.0, 0.0, -0.2]]))
+        on_wall = wd.Simulation(wall, device=DEVICE, precision="float64", dt=1.6e-6)
+        on_wall.step(30_000)
+        assert sim.get("velocities")[1, 2] == pytest.approx(on_wall.get("velocities")[0, 2], rel=1e-3)
 
 
 def test_frozen_spheres_survive_a_checkpoint_and_a_scene_file(tmp_path):

@@ -114,8 +114,9 @@ def test_the_cell_stress_is_the_pairs_virial_and_the_kinetic_part():
     f = 4.0 / 3.0 * e_star * np.sqrt(R / 2) * (2 * R - dist) ** 1.5
     ref = np.einsum("p,pi,pj->ij", f / dist, d, d) / side**3
     assert len(pairs) == 3 * n**3  # six neighbours each
-    assert np.allclose(sim.stress(), ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max())
-    assert ref[0, 0] > 0 and abs(ref[0, 1]) < 1e-9 * ref[0, 0]
+    stress = sim.stress()
+    assert np.allclose(stress, ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max())
+    assert stress[0, 0] > 0 and abs(stress[0, 1]) < 1e-9 * stress[0, 0]  # compressive, no shear on a cubic lattice
     gas = wd.Scene(gravity=(0.0, 0.0, 0.0))
     gas.add_spheres(x[::7] * 1.0, 0.3 * R, smooth, velocities=np.random.default_rng(1).normal(0, 0.1, (len(x[::7]), 3)))
     gas.set_periodic(x=(0.0, side), y=(0.0, side), z=(0.0, side))

@@ -31,6 +31,7 @@ import numpy as np
 import warp as wp
 
 from . import diagnostics as dg
+from .contacts import PAIR_ARRAYS
 from .files import atomic_path
 from . import scenefile
 from .model import Features
@@ -45,8 +46,6 @@ VERSION = 8  # 8: the frozen spheres, the cohesion model and the periodic axes a
 # (wall_key, wall_history, wall_rolling), a wall-contact overflow slot in the status word
 #: per-particle state arrays, saved by id; the predicted velocities exist only with "verlet_predicted"
 _STATE = ("positions", "velocities", "angular_velocities", "orientations", "forces", "torques")
-#: what a listed pair carries in its slot (contacts.Contacts.pair_arrays), saved where the scene uses it
-PAIR_ARRAYS = ("contact_history", "contact_rolling", "contact_bond")
 _PREDICTED = ("velocities_predicted", "angular_velocities_predicted")
 
 

@@ -32,6 +32,10 @@ from .model import Model
 from .span import bind, make_span, outside
 
 
+#: what a listed pair carries in its slot, moved with it by rebuilds and reorders and saved by checkpoints
+PAIR_ARRAYS = ("contact_history", "contact_rolling", "contact_bond")
+
+
 @wp.func
 def _cell_coord(v: Any):
     # as Warp's hash_grid_cell_coord on the CPU: floor, saturated to the int range, NaN -> 0 (compared
@@ -432,9 +436,9 @@ class Contacts:
         return mask, owner, self.neighbor_partner.numpy().reshape(n, k)[mask]
 
     def pair_arrays(self) -> tuple:
-        """What each listed pair carries in its slot: the tangential and rolling springs and the bond flag
-        (each of length 1 where the scene does not use it)."""
-        return self.contact_history, self.contact_rolling, self.contact_bond
+        """What each listed pair carries in its slot (``PAIR_ARRAYS``: the tangential and rolling springs and
+        the bond flag, each of length 1 where the scene does not use it)."""
+        return tuple(getattr(self, name) for name in PAIR_ARRAYS)
 
     def parking_point(self) -> np.ndarray:
         """Where inactive slots are kept [m]: the centre of the grid's last hash cell, so that the grid's

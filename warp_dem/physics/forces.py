@@ -74,7 +74,8 @@ def make_force_kernel(features: Features, predicted: bool = False, threaded: boo
     friction, single = features.friction, features.single_material
     cohesive, sjkr = bool(features.cohesion), features.cohesion == "sjkr"
     held = features.cohesion in HELD  # a contact holds apart until it ruptures (JKR): a bond flag per slot
-    release = make_release(scalar, features.cohesion or "jkr")
+    # where a held contact lets go (JKR, bridges; no function for the others, whose kernels never ask)
+    release = make_release(scalar, features.cohesion) if features.cohesion in HELD else None
     frozen = features.frozen
     periodic = features.periodic
     nearest_image = make_nearest_image(vec3)

@@ -152,7 +152,8 @@ def make_wall_consumer(features, predicted: bool = False):
                                      features.cohesion)
     add_wall_load = make_wall_load(scalar, moving, features.wall_loads)
     holds = features.cohesion in HELD
-    release = make_release(scalar, features.cohesion or "jkr")
+    # where a held contact lets go (JKR, bridges; no function for the others, whose kernels never ask)
+    release = make_release(scalar, features.cohesion) if features.cohesion in HELD else None
     history = friction or spring or holds  # (held: the key of a surface in contact is the contact's bond)
     K = dg.WALL_CONTACTS  # a constant, so that the loops over the slots unroll
 

@@ -64,10 +64,9 @@ def sjkr_force(precision: str = "float64", quick: bool = False):
         d = R1 + R2 - delta
         s.add_spheres(np.array([[0.0, 0.0, 0.0], [d, 0.0, 0.0]]), np.array([R1, R2]), _material())
         f = Simulation(s, dt=1e-8, precision=precision).get("forces")
-        x = d
         r_eff = R1 * R2 / (R1 + R2)
-        ref = _pull_pair(x)
-        got = _hertz(R1 + R2 - x, r_eff, False) - (-float(f[0, 0]))  # F on sphere 0 along -x is the push
+        ref = _pull_pair(d)
+        got = _hertz(delta, r_eff, False) + float(f[0, 0])  # F on sphere 0 along -x is the push
         worst["pair"] = max(worst["pair"], abs(got - ref) / ref)
         curves["pull_ref"].append(ref)
         curves["pull_measured"].append(got)
@@ -80,9 +79,8 @@ def sjkr_force(precision: str = "float64", quick: bool = False):
             else:
                 w.add_mesh(*grid_floor())
             fz = float(Simulation(w, dt=1e-8, precision=precision).get("forces")[0, 2])
-            dz = delta
-            ref = _pull_wall(dz)
-            worst[kind] = max(worst[kind], abs(_hertz(dz, R1, True) - fz - ref) / ref)
+            ref = _pull_wall(delta)
+            worst[kind] = max(worst[kind], abs(_hertz(delta, R1, True) - fz - ref) / ref)
     eps = 1e-12 if precision == "float64" else 2e-3
     name = "cohesion.sjkr_force"
     rows = [check(name, f"max |k A_measured - k A| / k A, {kind}, delta/R 2^-13..2^-3", worst[kind], 0.0, eps, "abs")
