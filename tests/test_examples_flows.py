@@ -1,5 +1,5 @@
 """The periodic chute example, run small (loaded with ``runpy.run_path``, checked by its own ``check``), its
-scene file read back, and the new scene files (chute, cohesive drum) run by ``warp-dem run``."""
+scene file read back (tests/test_run.py runs every example scene file, this one included)."""
 
 import runpy
 from pathlib import Path
@@ -31,12 +31,3 @@ def test_the_chute_scene_file_is_the_example_s_scene():
     assert scene.fixed.sum() == made.fixed.sum() > 0
     assert np.array_equal(scene.positions, made.positions)
 
-
-@pytest.mark.parametrize("name", ["chute", "drum_cohesive"])
-def test_the_new_scene_files_run_from_the_command_line(tmp_path, name):
-    from warp_dem.cli import main
-
-    out = tmp_path / f"{name}.usdc"
-    assert main(["run", str(EXAMPLES / "scenes" / f"{name}.toml"), "--duration", "0.002", "--fps", "1000",
-                 "--out", str(out), "--quiet"]) == 0
-    assert out.exists()
